@@ -1,0 +1,122 @@
+"""Who does which hyper-arc: the `_human` naming convention, and an optional agents file.
+
+An agents file (YAML) can name more than two agents and assign arcs to them::
+
+    agents: [left_arm, right_arm, human]   # every agent that may be given work
+    default: left_arm                       # arcs nothing else assigns
+    human: human                            # arcs whose name ends in the human suffix
+    human_suffix: _human                    # optional
+    assign:                                 # most specific key wins:
+      "TableAssembly:h1:ConnectLegPlate:h3": right_arm   # scope:arc, one instance
+      "ConnectLegPlate:h1": right_arm                    # graph name:arc, every instance
+      h0: right_arm                                      # arc name, everywhere
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import re
+from typing import Optional
+
+from .graph import TaskGraph
+from .problems import AndOrError
+
+_AGENT_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*\Z')
+
+
+class AgentsFileError(AndOrError):
+    """The agents file cannot be read or says something that cannot be used."""
+
+
+@dataclass(frozen=True, slots=True)
+class AgentConfig:
+    """How hyper-arcs are given to agents."""
+
+    human_suffix: str = '_human'
+    human: str = 'human'
+    default: str = 'robot'
+    extra_agents: tuple[str, ...] = ()
+    assign: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def agents(self) -> tuple[str, ...]:
+        """Every agent name, in a stable order: the default, the human, then the others."""
+        names = [self.default, self.human, *self.extra_agents, *self.assign.values()]
+        return tuple(dict.fromkeys(names))
+
+    def agent_of(self, graph: TaskGraph, arc: int) -> str:
+        """The agent of one hyper-arc of a loaded graph."""
+        a = graph.arcs[arc]
+        inst = graph.instances[a.instance]
+        for key in (f'{inst.scope}:{a.name}', f'{inst.name}:{a.name}', a.name):
+            if key in self.assign:
+                return self.assign[key]
+        if self.human_suffix and a.name.endswith(self.human_suffix):
+            return self.human
+        return self.default
+
+    def unknown_assignments(self, graph: TaskGraph) -> list[str]:
+        """Keys of `assign` that match no hyper-arc of the graph (likely typos)."""
+        known = set()
+        for a in graph.arcs:
+            inst = graph.instances[a.instance]
+            known.update((f'{inst.scope}:{a.name}', f'{inst.name}:{a.name}', a.name))
+        return [k for k in self.assign if k not in known]
+
+
+def _check_agent(name: object, where: str) -> str:
+    if not isinstance(name, str) or not _AGENT_NAME.match(name):
+        raise AgentsFileError(f'{where}: agent name {name!r} must start with a letter and '
+                              'hold only letters, digits and "_" (it names a ROS topic)')
+    return name
+
+
+def agent_config_from_dict(data: object, where: str = 'agents file',
+                           human_suffix: Optional[str] = None, human: Optional[str] = None,
+                           default: Optional[str] = None) -> AgentConfig:
+    """Build an AgentConfig from parsed YAML; explicit arguments override the file."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise AgentsFileError(f'{where}: expected a mapping with keys agents, default, '
+                              'human, human_suffix, assign')
+    unknown = set(data) - {'agents', 'default', 'human', 'human_suffix', 'assign'}
+    if unknown:
+        raise AgentsFileError(f'{where}: unknown key(s) {sorted(unknown)}; allowed: agents, '
+                              'default, human, human_suffix, assign')
+    agents = data.get('agents', [])
+    if not isinstance(agents, list):
+        raise AgentsFileError(f'{where}: "agents" must be a list of names')
+    agents = [_check_agent(a, where) for a in agents]
+    assign = data.get('assign', {}) or {}
+    if not isinstance(assign, dict):
+        raise AgentsFileError(f'{where}: "assign" must map arc names to agent names')
+    assign = {str(k): _check_agent(v, f'{where}: assign {k!r}') for k, v in assign.items()}
+    suffix = human_suffix if human_suffix is not None else data.get('human_suffix', '_human')
+    if not isinstance(suffix, str):
+        raise AgentsFileError(f'{where}: "human_suffix" must be a string')
+    config = AgentConfig(
+        human_suffix=suffix,
+        human=_check_agent(human or data.get('human', 'human'), where),
+        default=_check_agent(default or data.get('default', 'robot'), where),
+        extra_agents=tuple(agents),
+        assign=assign,
+    )
+    if agents:
+        missing = [a for a in config.agents if a not in agents]
+        if missing:
+            raise AgentsFileError(f'{where}: agent(s) {missing} are used but not listed '
+                                  f'under "agents" {agents}')
+    return config
+
+
+def load_agents_file(path: str, **overrides) -> AgentConfig:
+    """Read an agents YAML file."""
+    import yaml
+    try:
+        with open(path, encoding='utf-8') as stream:
+            data = yaml.safe_load(stream)
+    except OSError as err:
+        raise AgentsFileError(f'{path}: cannot read the agents file: {err.strerror}') from None
+    except yaml.YAMLError as err:
+        raise AgentsFileError(f'{path}: not valid YAML: {err}') from None
+    return agent_config_from_dict(data, path, **overrides)

@@ -1,0 +1,374 @@
+"""The loaded hierarchy: every graph instance, node and hyper-arc, with integer ids.
+
+`load_graph` reads the top-level file and every lower-level file it names, checks them all,
+and either returns a `TaskGraph` or raises `GraphLoadError` with every problem at once. A
+lower graph named by several arcs is read once and instantiated once per arc.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import hashlib
+import os
+from typing import Optional
+
+from .graph_file import ArcDecl, Cost, GraphDescription, read_graph_file
+from .problems import ERROR, GraphLoadError, Problem, WARNING
+
+#: Loading refuses hierarchies above these sizes (include chains can multiply instances).
+MAX_INSTANCES = 100_000
+MAX_ITEMS = 2_000_000
+
+
+@dataclass(frozen=True, slots=True)
+class Node:
+    """A state of the cooperation, inside one graph instance."""
+
+    id: int
+    instance: int
+    name: str
+    cost: Cost
+    producers: tuple[int, ...]   # hyper-arcs whose parent this is
+    users: tuple[int, ...]       # hyper-arcs that have it as a child
+
+
+@dataclass(frozen=True, slots=True)
+class HyperArc:
+    """An action that turns all its children into its parent (optionally refined)."""
+
+    id: int
+    instance: int
+    name: str
+    parent: int
+    children: tuple[int, ...]
+    cost: Cost                   # the file's number (not used when refined)
+    lower: Optional[int]         # the lower-level instance that refines it
+
+
+@dataclass(frozen=True, slots=True)
+class GraphInstance:
+    """One use of a graph file: the top graph, or a lower graph for one upper arc."""
+
+    id: int
+    scope: str
+    name: str
+    file: str
+    root: int
+    upper_arc: Optional[int]
+    depth: int
+    nodes: range
+    arcs: range
+    leaves: tuple[int, ...]
+
+
+@dataclass(slots=True)
+class TaskGraph:
+    """The whole loaded hierarchy. Immutable after loading (by convention)."""
+
+    path: str
+    instances: tuple[GraphInstance, ...]
+    nodes: tuple[Node, ...]
+    arcs: tuple[HyperArc, ...]
+    warnings: tuple[Problem, ...]
+    content_hash: str
+    files: tuple[str, ...]
+    node_index: dict[tuple[str, str], int] = field(default_factory=dict)
+    arc_index: dict[tuple[str, str], int] = field(default_factory=dict)
+    nodes_by_name: dict[str, list[int]] = field(default_factory=dict)
+    arcs_by_name: dict[str, list[int]] = field(default_factory=dict)
+
+    @property
+    def top(self) -> GraphInstance:
+        return self.instances[0]
+
+    @property
+    def root(self) -> int:
+        return self.instances[0].root
+
+    def scope_of_node(self, node: int) -> str:
+        return self.instances[self.nodes[node].instance].scope
+
+    def scope_of_arc(self, arc: int) -> str:
+        return self.instances[self.arcs[arc].instance].scope
+
+    @property
+    def depth(self) -> int:
+        return 1 + max(i.depth for i in self.instances)
+
+
+def _candidates(name: str, including_dir: str, top_dir: str) -> list[str]:
+    names = [name] if name.endswith('.txt') else [name + '.txt', name]
+    dirs = [including_dir] if including_dir == top_dir else [including_dir, top_dir]
+    return [os.path.normpath(os.path.join(d, n)) for d in dirs for n in names]
+
+
+class _Loader:
+    def __init__(self, top_path: str):
+        self.top_path = os.path.normpath(top_path)
+        self.top_dir = os.path.dirname(os.path.abspath(self.top_path))
+        self.problems: list[Problem] = []
+        self.descs: dict[str, Optional[GraphDescription]] = {}
+        # (file, arc name) -> resolved lower file
+        self.lower_of: dict[tuple[str, str], str] = {}
+        self.raw: dict[str, bytes] = {}
+
+    def read_all(self) -> None:
+        todo = [self.top_path]
+        while todo:
+            path = todo.pop()
+            if path in self.descs:
+                continue
+            desc, problems = read_graph_file(path)
+            self.problems.extend(problems)
+            self.descs[path] = desc
+            if desc is None:
+                continue
+            try:
+                with open(path, 'rb') as stream:
+                    self.raw[path] = stream.read()
+            except OSError:  # pragma: no cover - read just succeeded
+                pass
+            including_dir = os.path.dirname(os.path.abspath(path))
+            for arc in desc.arcs:
+                if arc.lower is None:
+                    continue
+                tried = _candidates(arc.lower, including_dir, self.top_dir)
+                found = next((p for p in tried if os.path.isfile(p)), None)
+                if found is None:
+                    tok = arc.lower_token
+                    self.problems.append(Problem(
+                        ERROR, path, tok.line, tok.column,
+                        f'lower-level graph {arc.lower!r} of hyper-arc {arc.name!r} not '
+                        'found; tried ' + ', '.join(_display(p) for p in tried)
+                        + '. Put the file there or write "-" if the arc is not refined'))
+                    continue
+                self.lower_of[(path, arc.name)] = found
+                todo.append(found)
+
+    def check_includes(self) -> dict[str, int]:
+        """Find self-inclusion and count instances per file (0 where unusable)."""
+        count: dict[str, int] = {}
+        self.items: dict[str, int] = {}
+        on_stack: list[tuple[str, str]] = []  # (file, arc that includes the next)
+        reported: set[frozenset] = set()
+
+        def visit(path: str) -> int:
+            if path in count:
+                return count[path]
+            desc = self.descs.get(path)
+            if desc is None:
+                count[path] = 0
+                self.items[path] = 0
+                return 0
+            stack_files = [f for f, _ in on_stack]
+            total = 1
+            items = len(desc.nodes) + len(desc.arcs)
+            for arc in desc.arcs:
+                lower = self.lower_of.get((path, arc.name))
+                if lower is None:
+                    continue
+                if lower in stack_files or lower == path:
+                    chain_from = stack_files.index(lower) if lower in stack_files else None
+                    links = on_stack[chain_from:] if chain_from is not None else []
+                    chain = ' -> '.join(f'{_display(f)} ({a})' for f, a in links)
+                    chain = (chain + ' -> ' if chain else '') + \
+                        f'{_display(path)} ({arc.name}) -> {_display(lower)}'
+                    key = frozenset([f for f, _ in links] + [path, lower])
+                    if key not in reported:
+                        reported.add(key)
+                        tok = arc.lower_token
+                        self.problems.append(Problem(
+                            ERROR, path, tok.line, tok.column,
+                            f'lower-level graph {arc.lower!r} includes itself: {chain}; '
+                            'a graph cannot be refined by itself'))
+                    continue
+                on_stack.append((path, arc.name))
+                total += visit(lower)
+                items += self.items.get(lower, 0)
+                on_stack.pop()
+                if total > MAX_INSTANCES or items > MAX_ITEMS:
+                    break
+            count[path] = total
+            self.items[path] = items
+            return total
+
+        total = visit(self.top_path)
+        if total > MAX_INSTANCES:
+            self.problems.append(Problem(
+                ERROR, self.top_path, 0, 0,
+                f'the hierarchy would have more than {MAX_INSTANCES} graph instances (each '
+                'arc that names a lower graph gets its own instance); refusing to load it'))
+        return count
+
+    def check_refined_costs(self) -> None:
+        best: dict[str, Optional[Cost]] = {}
+
+        def best_cost(path: str) -> Optional[Cost]:
+            if path in best:
+                return best[path]
+            best[path] = None  # guards against include cycles (already reported)
+            desc = self.descs[path]
+            arc_cost: dict[str, Cost] = {}
+            for arc in desc.arcs:
+                lower = self.lower_of.get((path, arc.name))
+                arc_cost[arc.name] = best_cost(lower) if lower else arc.cost
+            best[path] = static_best_cost(desc, arc_cost)
+            return best[path]
+
+        for path, desc in self.descs.items():
+            if desc is None:
+                continue
+            for arc in desc.arcs:
+                lower = self.lower_of.get((path, arc.name))
+                if lower is None:
+                    continue
+                lower_best = best_cost(lower)
+                if lower_best is not None and lower_best != arc.cost:
+                    tok = arc.cost_token
+                    self.problems.append(Problem(
+                        WARNING, path, tok.line, tok.column,
+                        f'hyper-arc {arc.name!r} has cost {arc.cost_token.text} in the file, '
+                        f'but its lower graph {_display(lower)} costs {_fmt(lower_best)} at '
+                        'best; the lower graph\'s cost is used'))
+
+    def build(self) -> TaskGraph:
+        instances: list[GraphInstance] = []
+        nodes: list[Node] = []
+        arcs: list[HyperArc] = []
+        producers: list[list[int]] = []
+        users: list[list[int]] = []
+        pending_lower: list[tuple[int, int]] = []  # (arc id, instance id) to patch
+
+        def instantiate(path: str, scope: str, upper: Optional[int], depth: int) -> int:
+            desc = self.descs[path]
+            inst_id = len(instances)
+            node_ids = {}
+            first_node = len(nodes)
+            for decl in desc.nodes:
+                node_ids[decl.name] = len(nodes)
+                nodes.append(Node(len(nodes), inst_id, decl.name, decl.cost, (), ()))
+                producers.append([])
+                users.append([])
+            first_arc = len(arcs)
+            decls: list[ArcDecl] = list(desc.arcs)
+            for decl in decls:
+                arc_id = len(arcs)
+                parent = node_ids[decl.parent]
+                children = tuple(node_ids[c] for c in decl.children)
+                producers[parent].append(arc_id)
+                for c in children:
+                    users[c].append(arc_id)
+                arcs.append(HyperArc(arc_id, inst_id, decl.name, parent, children, decl.cost,
+                                     None))
+            leaves = tuple(n for n in range(first_node, len(nodes)) if not producers[n])
+            instances.append(GraphInstance(inst_id, scope, desc.name, path,
+                                           node_ids[desc.root], upper, depth,
+                                           range(first_node, len(nodes)),
+                                           range(first_arc, len(arcs)), leaves))
+            for decl, arc_id in zip(decls, range(first_arc, len(arcs))):
+                lower = self.lower_of.get((path, decl.name))
+                if lower is not None:
+                    lower_desc = self.descs[lower]
+                    child = instantiate(lower, f'{scope}:{decl.name}:{lower_desc.name}',
+                                        arc_id, depth + 1)
+                    pending_lower.append((arc_id, child))
+            return inst_id
+
+        instantiate(self.top_path, self.descs[self.top_path].name, None, 0)
+        for arc_id, child in pending_lower:
+            a = arcs[arc_id]
+            arcs[arc_id] = HyperArc(a.id, a.instance, a.name, a.parent, a.children, a.cost,
+                                    child)
+        nodes = [Node(n.id, n.instance, n.name, n.cost, tuple(producers[n.id]),
+                      tuple(users[n.id])) for n in nodes]
+        digest = hashlib.sha256()
+        for path in sorted(self.raw):
+            digest.update(os.path.relpath(path, self.top_dir).encode() + b'\0')
+            digest.update(self.raw[path] + b'\0')
+        graph = TaskGraph(self.top_path, tuple(instances), tuple(nodes), tuple(arcs),
+                          tuple(p for p in self.problems if not p.is_error),
+                          digest.hexdigest(), tuple(sorted(self.raw)))
+        for inst in instances:
+            for n in inst.nodes:
+                graph.node_index[(inst.scope, nodes[n].name)] = n
+                graph.nodes_by_name.setdefault(nodes[n].name, []).append(n)
+            for a in inst.arcs:
+                graph.arc_index[(inst.scope, arcs[a].name)] = a
+                graph.arcs_by_name.setdefault(arcs[a].name, []).append(a)
+        return graph
+
+
+def static_best_cost(desc: GraphDescription, arc_cost: dict[str, Optional[Cost]]
+                     ) -> Optional[Cost]:
+    """Least cost of a solution of one (clean) file from its initial state."""
+    producers: dict[str, list[ArcDecl]] = {}
+    for arc in desc.arcs:
+        producers.setdefault(arc.parent, []).append(arc)
+    cost = {n.name: n.cost for n in desc.nodes}
+    memo: dict[str, Optional[Cost]] = {}
+    stack = [desc.root]
+    while stack:
+        top = stack[-1]
+        if top in memo:
+            stack.pop()
+            continue
+        pending = [c for a in producers.get(top, ()) for c in a.children if c not in memo]
+        if pending:
+            stack.extend(pending)
+            continue
+        options = []
+        for a in producers.get(top, ()):
+            parts = [arc_cost.get(a.name)] + [memo[c] for c in a.children]
+            if all(p is not None for p in parts):
+                options.append(sum(parts))
+        if not producers.get(top):
+            memo[top] = cost[top]
+        else:
+            memo[top] = cost[top] + min(options) if options else None
+        stack.pop()
+    return memo[desc.root]
+
+
+def _display(path: str) -> str:
+    return path
+
+
+def _fmt(cost: Cost) -> str:
+    return str(cost if isinstance(cost, int) else float(cost))
+
+
+def load_graph(path: str) -> TaskGraph:
+    """Load a hierarchical AND/OR graph, or raise GraphLoadError listing every problem."""
+    problems = check_graph(path)
+    errors = [p for p in problems[1] if p.is_error]
+    if errors or problems[0] is None:
+        raise GraphLoadError(problems[1])
+    return problems[0]
+
+
+def check_graph(path: str) -> tuple[Optional[TaskGraph], list[Problem]]:
+    """Read and check every file of a hierarchy. Returns (graph or None, all problems)."""
+    loader = _Loader(path)
+    loader.read_all()
+    if any(p.is_error for p in loader.problems):
+        loader.check_includes()
+        return None, _sorted(loader.problems)
+    loader.check_includes()
+    if any(p.is_error for p in loader.problems):
+        return None, _sorted(loader.problems)
+    if loader.items.get(loader.top_path, 0) > MAX_ITEMS:
+        return None, _sorted(loader.problems + [Problem(
+            ERROR, loader.top_path, 0, 0, f'the hierarchy would hold more than {MAX_ITEMS} '
+            'nodes and hyper-arcs over all instances; refusing to load it')])
+    loader.check_refined_costs()
+    graph = loader.build()
+    return graph, _sorted(loader.problems)
+
+
+def _sorted(problems: list[Problem]) -> list[Problem]:
+    seen = set()
+    unique = []
+    for p in problems:
+        if p not in seen:
+            seen.add(p)
+            unique.append(p)
+    return sorted(unique, key=lambda p: (p.file, p.line, p.column, p.severity != ERROR))

@@ -1,0 +1,500 @@
+"""Reading one AND/OR graph file: tokens, grammar, and the checks that need only that file.
+
+The grammar is the reference's (whitespace-separated tokens, line breaks carry no meaning)::
+
+    header  := GRAPH_NAME NUM_NODES ROOT_NAME
+    node    := NODE_NAME COST                                   (NUM_NODES times)
+    arc     := ARC_NAME NUM_CHILDREN PARENT COST LOWER CHILD{NUM_CHILDREN}   (to end of file)
+
+Extensions: ``#`` comments, blank lines. Line shapes are used only to explain a broken file
+well (a count that does not match what is listed, the legacy 4-field arc header); a file that
+follows the grammar parses the same whatever its line breaks.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+import re
+from typing import Optional, Union
+
+from .problems import ERROR, Problem, WARNING
+
+Cost = Union[int, Fraction]
+
+#: Files above this size are refused before reading (a graph of 1000 table legs is 60 KiB).
+MAX_FILE_BYTES = 16 * 1024 * 1024
+
+_INT = re.compile(r'[0-9]+\Z')
+_DECIMAL = re.compile(r'([0-9]+\.[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\Z|[0-9]+[eE][+-]?[0-9]+\Z')
+_NEGATIVE = re.compile(r'-([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\Z')
+
+
+@dataclass(frozen=True, slots=True)
+class Token:
+    text: str
+    line: int
+    column: int
+
+
+@dataclass(frozen=True, slots=True)
+class NodeDecl:
+    name: str
+    cost: Cost
+    token: Token
+
+
+@dataclass(frozen=True, slots=True)
+class ArcDecl:
+    name: str
+    parent: str
+    cost: Cost
+    lower: Optional[str]
+    children: tuple[str, ...]
+    token: Token
+    parent_token: Token
+    cost_token: Token
+    lower_token: Optional[Token]
+    child_tokens: tuple[Token, ...]
+
+    @property
+    def is_human_named(self) -> bool:  # pragma: no cover - convenience for readers
+        return self.name.endswith('_human')
+
+
+@dataclass(frozen=True, slots=True)
+class GraphDescription:
+    """What one file says, checked on its own (lower graphs are resolved by the loader)."""
+
+    path: str
+    name: str
+    root: str
+    nodes: tuple[NodeDecl, ...]
+    arcs: tuple[ArcDecl, ...]
+    header_token: Token
+    root_token: Token
+
+
+def parse_cost(text: str) -> Optional[Cost]:
+    """Return the exact value of a cost token (int, or Fraction for decimals), else None."""
+    if _INT.match(text):
+        return int(text)
+    if _DECIMAL.match(text):
+        value = Fraction(text)
+        return int(value) if value.denominator == 1 else value
+    return None
+
+
+def tokenize(text: str) -> tuple[list[Token], dict[int, list[int]]]:
+    """Split into tokens with 1-based line/column; also index the tokens of each line."""
+    tokens: list[Token] = []
+    by_line: dict[int, list[int]] = {}
+    for line_no, line in enumerate(text.splitlines(), start=1):
+        hash_at = line.find('#')
+        if hash_at >= 0:
+            line = line[:hash_at]
+        for match in re.finditer(r'\S+', line):
+            by_line.setdefault(line_no, []).append(len(tokens))
+            tokens.append(Token(match.group(), line_no, match.start() + 1))
+    return tokens, by_line
+
+
+class _Parser:
+    def __init__(self, text: str, path: str):
+        self.path = path
+        self.tokens, self.by_line = tokenize(text)
+        self.problems: list[Problem] = []
+        self.pos = 0
+
+    # -- helpers ---------------------------------------------------------------------------
+    def error(self, token: Optional[Token], message: str) -> None:
+        line, col = (token.line, token.column) if token else (0, 0)
+        self.problems.append(Problem(ERROR, self.path, line, col, message))
+
+    def warning(self, token: Optional[Token], message: str) -> None:
+        line, col = (token.line, token.column) if token else (0, 0)
+        self.problems.append(Problem(WARNING, self.path, line, col, message))
+
+    def at_end(self) -> bool:
+        return self.pos >= len(self.tokens)
+
+    def take(self) -> Token:
+        token = self.tokens[self.pos]
+        self.pos += 1
+        return token
+
+    def line_rest(self, index: int) -> Optional[list[Token]]:
+        """Tokens of index's line, if index starts that line; else None."""
+        token = self.tokens[index]
+        on_line = self.by_line[token.line]
+        if on_line[0] != index:
+            return None
+        return [self.tokens[i] for i in on_line]
+
+    def looks_like_arc_header(self, index: int) -> bool:
+        rest = self.line_rest(index)
+        return (rest is not None and len(rest) in (4, 5) and bool(_INT.match(rest[1].text))
+                and parse_cost(rest[3].text) is not None)
+
+    def looks_like_node_line(self, index: int) -> bool:
+        rest = self.line_rest(index)
+        return rest is not None and len(rest) == 2 and parse_cost(rest[1].text) is not None
+
+    def cost_of(self, token: Token, what: str) -> Cost:
+        value = parse_cost(token.text)
+        if value is not None:
+            return value
+        if _NEGATIVE.match(token.text):
+            self.error(token, f'{what} has a negative cost {token.text!r}; costs must be >= 0')
+        else:
+            self.error(token, f'{what} has cost {token.text!r}, which is not a number; '
+                              'write an integer or a decimal such as 2 or 0.5')
+        return 0
+
+    # -- grammar ---------------------------------------------------------------------------
+    def parse(self) -> Optional[GraphDescription]:
+        if not self.tokens:
+            self.error(None, 'the file is empty; it must start with the header line '
+                             '"GRAPH_NAME NUM_NODES ROOT_NAME"')
+            return None
+        if len(self.tokens) < 3:
+            self.error(self.tokens[0], 'the header is incomplete: expected '
+                                       '"GRAPH_NAME NUM_NODES ROOT_NAME"')
+            return None
+        name_tok, count_tok, root_tok = self.take(), self.take(), self.take()
+        declared: Optional[int] = None
+        if _INT.match(count_tok.text) and int(count_tok.text) > 0:
+            declared = int(count_tok.text)
+        else:
+            self.error(count_tok, f'the header gives {count_tok.text!r} as the number of '
+                                  'nodes; expected a positive integer (header: '
+                                  '"GRAPH_NAME NUM_NODES ROOT_NAME")')
+        nodes = self.parse_nodes(declared, count_tok)
+        arcs = self.parse_arcs(nodes)
+        return GraphDescription(self.path, name_tok.text, root_tok.text, tuple(nodes),
+                                tuple(arcs), name_tok, root_tok)
+
+    def parse_nodes(self, declared: Optional[int], count_tok: Token) -> list[NodeDecl]:
+        nodes: list[NodeDecl] = []
+        limit = declared if declared is not None else len(self.tokens)
+        while len(nodes) < limit and not self.at_end():
+            if self.looks_like_arc_header(self.pos) or (
+                    declared is None and not self.looks_like_node_line(self.pos)):
+                break
+            name = self.take()
+            if self.at_end():
+                self.error(name, f'node {name.text!r} has no cost; a node line is '
+                                 '"NODE_NAME COST"')
+                return nodes
+            cost_tok = self.take()
+            nodes.append(NodeDecl(name.text, self.cost_of(cost_tok, f'node {name.text!r}'),
+                                  name))
+        if declared is None:
+            return nodes
+        if len(nodes) < declared:
+            where = (f'before the first hyper-arc at line {self.tokens[self.pos].line}'
+                     if not self.at_end() else 'before the end of the file')
+            self.error(count_tok, f'the header declares {declared} nodes but only '
+                                  f'{len(nodes)} are listed {where}; set the count to '
+                                  f'{len(nodes)} or add the missing nodes')
+            return nodes
+        extra = 0
+        while not self.at_end() and self.looks_like_node_line(self.pos) and not (
+                self.looks_like_arc_header(self.pos)):
+            name, cost_tok = self.take(), self.take()
+            nodes.append(NodeDecl(name.text, self.cost_of(cost_tok, f'node {name.text!r}'),
+                                  name))
+            extra += 1
+        if extra:
+            self.error(count_tok, f'the header declares {declared} nodes but '
+                                  f'{declared + extra} are listed; set the count to '
+                                  f'{declared + extra}')
+        return nodes
+
+    def parse_arcs(self, nodes: list[NodeDecl]) -> list[ArcDecl]:
+        node_names = {n.name for n in nodes}
+        arcs: list[ArcDecl] = []
+        legacy_lines: list[int] = []
+        while not self.at_end():
+            start = self.pos
+            rest = self.line_rest(start)
+            legacy = (rest is not None and len(rest) == 4 and bool(_INT.match(rest[1].text))
+                      and parse_cost(rest[3].text) is not None
+                      and start + 4 < len(self.tokens)
+                      and self.tokens[start + 4].text in node_names)
+            fields = 4 if legacy else 5
+            if len(self.tokens) - start < fields:
+                head = self.tokens[start]
+                self.error(head, f'the file ends inside a hyper-arc header starting with '
+                                 f'{head.text!r}; an arc header is "ARC_NAME NUM_CHILDREN '
+                                 'PARENT COST LOWER" followed by the child names')
+                self.pos = len(self.tokens)
+                break
+            name, count_tok, parent, cost_tok = (self.take() for _ in range(4))
+            lower_tok = None if legacy else self.take()
+            if legacy:
+                legacy_lines.append(name.line)
+            what = f'hyper-arc {name.text!r}'
+            cost = self.cost_of(cost_tok, what)
+            declared: Optional[int] = None
+            if _INT.match(count_tok.text) and int(count_tok.text) > 0:
+                declared = int(count_tok.text)
+            else:
+                self.error(count_tok, f'{what} gives {count_tok.text!r} as its number of '
+                                      'children; expected a positive integer')
+            children: list[Token] = []
+            while declared is None or len(children) < declared:
+                if self.at_end():
+                    if declared is not None:
+                        self.error(name, f'the file ends inside {what}: it declares '
+                                         f'{declared} children but only {len(children)} '
+                                         'follow; complete the arc or remove it')
+                    break
+                if self.looks_like_arc_header(self.pos) or (
+                        declared is None and self.tokens[self.pos].text not in node_names):
+                    if declared is not None:
+                        self.error(count_tok, f'{what} declares {declared} children but '
+                                              f'{len(children)} are listed before the '
+                                              f'next arc at line '
+                                              f'{self.tokens[self.pos].line}; set the count '
+                                              f'to {len(children)} or add the children')
+                    break
+                children.append(self.take())
+            if declared is not None and len(children) == declared:
+                extra = 0
+                while not self.at_end():
+                    rest = self.line_rest(self.pos)
+                    if not (rest and len(rest) == 1 and rest[0].text in node_names
+                            and rest[0].text not in (c.text for c in children)):
+                        break
+                    children.append(self.take())
+                    extra += 1
+                if extra:
+                    self.error(count_tok, f'{what} declares {declared} children but '
+                                          f'{declared + extra} are listed; set the count '
+                                          f'to {declared + extra}')
+            lower = None
+            if lower_tok is not None and lower_tok.text != '-':
+                lower = lower_tok.text
+            arcs.append(ArcDecl(name.text, parent.text, cost, lower,
+                                tuple(c.text for c in children), name, parent, cost_tok,
+                                lower_tok, tuple(children)))
+        if legacy_lines:
+            shown = ', '.join(str(n) for n in legacy_lines[:8])
+            more = '' if len(legacy_lines) <= 8 else f' and {len(legacy_lines) - 8} more'
+            self.error(self.tokens[0] if not arcs else arcs[0].token,
+                       f'{len(legacy_lines)} hyper-arc header(s) have 4 fields (the legacy '
+                       'format without the LOWER column) at line(s) '
+                       f'{shown}{more}; add " -" after the cost on each, e.g. '
+                       f'"{arcs[0].name} {len(arcs[0].children)} {arcs[0].parent} '
+                       f'{arcs[0].cost_token.text} -"')
+        return arcs
+
+
+def check_description(desc: GraphDescription, problems: list[Problem]) -> None:
+    """Checks that need the whole file: names, the root, cycles, and the warnings."""
+    def error(token: Token, message: str) -> None:
+        problems.append(Problem(ERROR, desc.path, token.line, token.column, message))
+
+    def warning(token: Token, message: str) -> None:
+        problems.append(Problem(WARNING, desc.path, token.line, token.column, message))
+
+    first_node: dict[str, NodeDecl] = {}
+    for node in desc.nodes:
+        if node.name in first_node:
+            error(node.token, f'node {node.name!r} is declared twice (first at line '
+                              f'{first_node[node.name].token.line}); rename one of them')
+        else:
+            first_node[node.name] = node
+    if desc.root not in first_node:
+        error(desc.root_token, f'the root {desc.root!r} named in the header is not declared '
+                               'as a node; add "' + desc.root + ' 0" to the node list')
+    first_arc: dict[str, ArcDecl] = {}
+    for arc in desc.arcs:
+        if arc.name in first_arc:
+            error(arc.token, f'hyper-arc {arc.name!r} is declared twice (first at line '
+                             f'{first_arc[arc.name].token.line}); rename one of them')
+        else:
+            first_arc[arc.name] = arc
+        if arc.parent not in first_node:
+            error(arc.parent_token, f'hyper-arc {arc.name!r} has parent {arc.parent!r}, '
+                                    'which is not a declared node' + _hint(arc.parent,
+                                                                           first_node))
+        seen: set[str] = set()
+        for child, token in zip(arc.children, arc.child_tokens):
+            if child not in first_node:
+                error(token, f'hyper-arc {arc.name!r} has child {child!r}, which is not a '
+                             'declared node' + _hint(child, first_node))
+            elif child in seen:
+                error(token, f'hyper-arc {arc.name!r} lists child {child!r} twice')
+            elif child == arc.parent:
+                error(token, f'hyper-arc {arc.name!r} has {child!r} as both parent and '
+                             f'child (cycle: {child} -> {arc.name} -> {child})')
+            seen.add(child)
+    if any(p.is_error and p.file == desc.path for p in problems):
+        return
+    _check_cycles(desc, error)
+    if any(p.is_error and p.file == desc.path for p in problems):
+        return
+    _check_unreachable(desc, first_node, warning)
+    _check_shared_children(desc, first_node, warning)
+
+
+def _hint(name: str, known: dict) -> str:
+    import difflib
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return f'; did you mean {close[0]!r}?' if close else '; declare it in the node list'
+
+
+def _check_cycles(desc: GraphDescription, error) -> None:
+    """Report each cycle once, printed node -> arc -> node, at the first arc on it."""
+    producers: dict[str, list[ArcDecl]] = {}
+    for arc in desc.arcs:
+        producers.setdefault(arc.parent, []).append(arc)
+    # Edges run parent -> arc -> child; a cycle means a state is needed to build itself.
+    state: dict[str, int] = {}
+    reported: set[frozenset] = set()
+    for start in (n.name for n in desc.nodes):
+        if state.get(start):
+            continue
+        stack: list[tuple[str, list]] = [(start, _edges(start, producers))]
+        path: list[str] = [start]
+        state[start] = 1
+        while stack:
+            node, edges = stack[-1]
+            if not edges:
+                stack.pop()
+                path.pop()
+                if path:
+                    path.pop()  # the arc that led here
+                state[node] = 2
+                continue
+            arc, child = edges.pop()
+            if state.get(child) == 1:
+                at = path.index(child)
+                cycle = path[at:] + [arc.name, child]
+                key = frozenset(cycle)
+                if key not in reported:
+                    reported.add(key)
+                    first = min((a for a in desc.arcs if a.name in cycle[1::2]),
+                                key=lambda a: a.token.line)
+                    error(first.token, 'cycle: ' + ' -> '.join(reversed(cycle))
+                          + '; a state cannot be needed to produce itself')
+            elif not state.get(child):
+                state[child] = 1
+                path.extend((arc.name, child))
+                stack.append((child, _edges(child, producers)))
+
+
+def _edges(node: str, producers: dict[str, list[ArcDecl]]) -> list:
+    return [(arc, child) for arc in reversed(producers.get(node, ())) for child in
+            reversed(arc.children)]
+
+
+def _check_unreachable(desc: GraphDescription, nodes: dict[str, NodeDecl], warning) -> None:
+    producers: dict[str, list[ArcDecl]] = {}
+    for arc in desc.arcs:
+        producers.setdefault(arc.parent, []).append(arc)
+    reached = {desc.root}
+    todo = [desc.root]
+    while todo:
+        for arc in producers.get(todo.pop(), ()):
+            for child in arc.children:
+                if child not in reached:
+                    reached.add(child)
+                    todo.append(child)
+    for node in desc.nodes:
+        if node.name not in reached:
+            warning(node.token, f'node {node.name!r} is not reachable from the root '
+                                f'{desc.root!r} by any hyper-arc; no solution uses it')
+
+
+def _check_shared_children(desc: GraphDescription, nodes: dict[str, NodeDecl],
+                           warning) -> None:
+    """Warn where one solution can need a node twice (it can be consumed only once).
+
+    That happens exactly when two children of one arc share a descendant: the top-most
+    shared node then has a different consuming arc on each side.
+    """
+    order = {n.name: i for i, n in enumerate(desc.nodes)}
+    producers: dict[str, list[ArcDecl]] = {}
+    for arc in desc.arcs:
+        producers.setdefault(arc.parent, []).append(arc)
+    below: dict[str, int] = {}
+
+    def descendants(name: str) -> int:
+        # Iterative post-order: the file is acyclic here, but may be deep.
+        stack = [name]
+        while stack:
+            top = stack[-1]
+            if top in below:
+                stack.pop()
+                continue
+            pending = [c for a in producers.get(top, ()) for c in a.children if c not in below]
+            if pending:
+                stack.extend(pending)
+                continue
+            bits = 1 << order[top]
+            for a in producers.get(top, ()):
+                for c in a.children:
+                    bits |= below[c]
+            below[top] = bits
+            stack.pop()
+        return below[name]
+
+    warned: set[str] = set()
+    for arc in desc.arcs:
+        sets = [descendants(c) for c in arc.children]
+        for i in range(len(sets)):
+            for j in range(i + 1, len(sets)):
+                common = sets[i] & sets[j]
+                if not common:
+                    continue
+                shared = [n.name for n in desc.nodes if common >> order[n.name] & 1]
+                top = next((s for s in shared if not any(
+                    below[o] >> order[s] & 1 for o in shared if o != s)), shared[0])
+                if top in warned:
+                    continue
+                warned.add(top)
+                warning(arc.token, f'node {top!r} can be needed twice in one solution: '
+                                   f'both children {arc.children[i]!r} and '
+                                   f'{arc.children[j]!r} of hyper-arc {arc.name!r} can '
+                                   f'require it, but a node is consumed by the first arc '
+                                   'that uses it, so the other can never run')
+
+
+def parse_graph_text(text: str, path: str) -> tuple[Optional[GraphDescription], list[Problem]]:
+    """Parse and check one file's text. Returns the description (None if unusable) and
+    every problem found; the description must not be used when there are errors."""
+    parser = _Parser(text, path)
+    desc = parser.parse()
+    problems = parser.problems
+    if desc is not None:
+        check_description(desc, problems)
+    return desc, problems
+
+
+def read_graph_file(path: str) -> tuple[Optional[GraphDescription], list[Problem]]:
+    """Read, parse and check one file from disk."""
+    import os
+    try:
+        size = os.path.getsize(path)
+        if size > MAX_FILE_BYTES:
+            return None, [Problem(ERROR, path, 0, 0, f'the file is {size} bytes, above the '
+                                                     f'limit of {MAX_FILE_BYTES} bytes for '
+                                                     'a graph file')]
+        with open(path, 'rb') as stream:
+            data = stream.read()
+    except OSError as err:
+        return None, [Problem(ERROR, path, 0, 0, f'cannot read the file: {err.strerror}')]
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError as err:
+        line = data[:err.start].count(b'\n') + 1
+        column = err.start - (data.rfind(b'\n', 0, err.start) + 1) + 1
+        return None, [Problem(ERROR, path, line, column, 'the file is not UTF-8 text '
+                                                         f'(byte 0x{data[err.start]:02x})')]
+    if '\0' in text:
+        line = text[:text.index('\0')].count('\n') + 1
+        return None, [Problem(ERROR, path, line, 1, 'the file contains NUL bytes; it is '
+                                                    'not a graph text file')]
+    return parse_graph_text(text, path)
