@@ -1,0 +1,128 @@
+"""The JSON documents the planner publishes: feasible set, plan, assignments, events.
+
+Every document has a ``"schema"`` field naming its kind and version; a client should check it.
+Costs are JSON numbers (integers stay integers) or ``null`` where no remaining solution
+contains the item.
+"""
+from __future__ import annotations
+
+from fractions import Fraction
+import json
+from typing import Optional
+
+from .planner import HYPERARC, Item, NODE, Outcome, PlanStep, Planner
+
+SCHEMA_FEASIBLE = 'andor_planner/feasible/1'
+SCHEMA_PLAN = 'andor_planner/plan/1'
+SCHEMA_ASSIGNMENTS = 'andor_planner/assignments/1'
+SCHEMA_EVENT = 'andor_planner/event/1'
+
+
+def cost_json(value) -> Optional[float]:
+    """A cost as JSON: exact ints stay ints, decimals become floats, no solution is null."""
+    if value is None or value == float('inf'):
+        return None
+    if isinstance(value, Fraction):
+        return int(value) if value.denominator == 1 else float(value)
+    return value
+
+
+def item_json(planner: Planner, item: Item, cost) -> dict:
+    """One offered node or hyper-arc."""
+    out = {'kind': item.kind, 'graph': item.scope, 'name': item.name,
+           'cost': cost_json(cost)}
+    if item.kind == HYPERARC:
+        g = planner.graph
+        arc = g.arcs[item.id]
+        out['agent'] = planner.arc_agent[item.id]
+        out['parent'] = g.nodes[arc.parent].name
+        out['children'] = [g.nodes[c].name for c in arc.children]
+    return out
+
+
+def step_json(step: PlanStep) -> dict:
+    out = {'kind': step.kind, 'graph': step.scope, 'name': step.name,
+           'cost': cost_json(step.cost), 'feasible': step.feasible}
+    if step.kind == HYPERARC:
+        out['agent'] = step.agent
+    return out
+
+
+def _status(planner: Planner, plan: list[PlanStep]) -> dict:
+    done = planner.accepted_count
+    remaining = len(plan)
+    total = done + remaining
+    return {
+        'graph': planner.graph.top.scope,
+        'revision': planner.revision,
+        'solved': planner.solved,
+        'dead_end': planner.dead_end,
+        'dead_end_reason': planner.dead_end_reason(),
+        'remaining_cost': cost_json(planner.remaining_cost),
+        'progress': {'done': done, 'remaining': remaining,
+                     'fraction': round(done / total, 4) if total else 1.0},
+        'human_needed': any(s.agent == planner.agents.human for s in plan),
+    }
+
+
+def feasible_document(planner: Planner, plan: Optional[list[PlanStep]] = None) -> dict:
+    """What can be done now (nodes to confirm, hyper-arcs to run) and the run's status."""
+    if plan is None:
+        plan = planner.plan()
+    doc = {'schema': SCHEMA_FEASIBLE}
+    doc.update(_status(planner, plan))
+    doc['feasible'] = [item_json(planner, item, cost) for item, cost in planner.feasible()]
+    return doc
+
+
+def plan_document(planner: Planner) -> dict:
+    """The least-cost remaining plan, in an executable order, plus the feasible set."""
+    plan = planner.plan()
+    doc = {'schema': SCHEMA_PLAN}
+    doc.update(_status(planner, plan))
+    agents: dict[str, int] = {}
+    for step in plan:
+        if step.agent is not None:
+            agents[step.agent] = agents.get(step.agent, 0) + 1
+    doc['steps'] = [step_json(s) for s in plan]
+    doc['agents_in_plan'] = agents
+    doc['feasible'] = [item_json(planner, item, cost) for item, cost in planner.feasible()]
+    return doc
+
+
+def assignments_document(planner: Planner,
+                         assignments: Optional[dict[str, Optional[int]]] = None) -> dict:
+    """Agent -> the hyper-arc it should do now (or null)."""
+    if assignments is None:
+        assignments = planner.assignments()
+    out = {}
+    for agent, arc in assignments.items():
+        if arc is None:
+            out[agent] = None
+        else:
+            item = planner.arc_item(arc)
+            out[agent] = {'graph': item.scope, 'name': item.name,
+                          'cost': cost_json(planner.arc_cost(arc))}
+    return {'schema': SCHEMA_ASSIGNMENTS, 'graph': planner.graph.top.scope,
+            'revision': planner.revision, 'assignments': out}
+
+
+def event_document(outcome: Outcome, revision: int, source: str) -> dict:
+    """One report, undo or reset, accepted or rejected, with the reason."""
+    return {'schema': SCHEMA_EVENT, 'source': source, 'accepted': outcome.accepted,
+            'action': outcome.action, 'name': outcome.name, 'graph': outcome.scope,
+            'agent': outcome.agent, 'reason': outcome.reason,
+            'effects': list(outcome.effects), 'revision': revision}
+
+
+def scoped_name(item: Item) -> str:
+    """``scope:name``, the form `next_action` carries."""
+    return f'{item.scope}:{item.name}'
+
+
+def dumps(doc: dict) -> str:
+    return json.dumps(doc, separators=(',', ':'), ensure_ascii=False)
+
+
+__all__ = ['NODE', 'HYPERARC', 'feasible_document', 'plan_document', 'assignments_document',
+           'event_document', 'cost_json', 'dumps', 'scoped_name']

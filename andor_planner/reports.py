@@ -1,0 +1,107 @@
+"""Reading report payloads: what perception and executors send on the solved_* topics.
+
+A payload is a bare name (``h2``), a JSON string (``"h2"``), a JSON object
+(``{"name": "h2", "graph": "TableAssembly:h1:ConnectLegPlate", "agent": "robot"}``) or a JSON
+list of those. A payload that is not of this form is rejected as a whole, before any item of
+it is applied.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import json
+from typing import Optional, Union
+
+from .problems import ReportFormatError
+
+#: Payloads above this size are rejected unread.
+MAX_REPORT_BYTES = 64 * 1024
+#: At most this many items in one list.
+MAX_REPORT_ITEMS = 1000
+#: Names and scopes are tokens of a graph file; nothing longer is meaningful.
+MAX_NAME_LENGTH = 512
+
+_KEYS = ('name', 'graph', 'agent')
+
+
+@dataclass(frozen=True, slots=True)
+class ReportRequest:
+    """One item of a report, not yet resolved against the graph."""
+
+    name: str
+    graph: Optional[str] = None
+    agent: Optional[str] = None
+
+
+def _check_token(value: object, key: str, where: str) -> str:
+    if not isinstance(value, str):
+        raise ReportFormatError(f'{where}: "{key}" must be a string, not '
+                                f'{type(value).__name__}')
+    if not value:
+        raise ReportFormatError(f'{where}: "{key}" is empty')
+    if len(value) > MAX_NAME_LENGTH:
+        raise ReportFormatError(f'{where}: "{key}" is {len(value)} characters long (limit '
+                                f'{MAX_NAME_LENGTH})')
+    if any(c.isspace() for c in value) or not value.isprintable():
+        raise ReportFormatError(f'{where}: "{key}" {_short(value)} contains whitespace or '
+                                'control characters; graph names never do')
+    return value
+
+
+def _short(text: str) -> str:
+    return repr(text if len(text) <= 40 else text[:37] + '...')
+
+
+def _item(value: object, where: str) -> ReportRequest:
+    if isinstance(value, str):
+        return ReportRequest(_check_token(value, 'name', where))
+    if isinstance(value, dict):
+        unknown = [k for k in value if k not in _KEYS]
+        if unknown:
+            hint = ' (write "graph" for the scope)' if 'scope' in unknown else ''
+            raise ReportFormatError(f'{where}: unknown key(s) {", ".join(map(repr, unknown))}'
+                                    f'{hint}; allowed keys are name, graph, agent')
+        if 'name' not in value:
+            raise ReportFormatError(f'{where}: missing "name"')
+        name = _check_token(value['name'], 'name', where)
+        graph = value.get('graph')
+        agent = value.get('agent')
+        return ReportRequest(name,
+                             None if graph is None else _check_token(graph, 'graph', where),
+                             None if agent is None else _check_token(agent, 'agent', where))
+    raise ReportFormatError(f'{where}: expected a name or an object {{"name": ..., '
+                            f'"graph": ...}}, not {type(value).__name__}')
+
+
+def parse_report(payload: Union[str, bytes]) -> list[ReportRequest]:
+    """Parse one payload into its items, or raise ReportFormatError saying why not."""
+    if isinstance(payload, bytes):
+        if len(payload) > MAX_REPORT_BYTES:
+            raise ReportFormatError(f'report of {len(payload)} bytes is above the limit of '
+                                    f'{MAX_REPORT_BYTES} bytes')
+        try:
+            payload = payload.decode('utf-8')
+        except UnicodeDecodeError:
+            raise ReportFormatError('report is not UTF-8 text') from None
+    if len(payload) > MAX_REPORT_BYTES or len(payload.encode('utf-8', 'replace')) > \
+            MAX_REPORT_BYTES:
+        raise ReportFormatError(f'report is above the limit of {MAX_REPORT_BYTES} bytes')
+    text = payload.strip()
+    if not text:
+        raise ReportFormatError('empty report: send a name, {"name": ..., "graph": ...} '
+                                'or a list of them')
+    if text[0] not in '[{"':
+        return [ReportRequest(_check_token(text, 'name', 'report'))]
+    try:
+        value = json.loads(text)
+    except RecursionError:
+        raise ReportFormatError('report JSON is nested too deeply') from None
+    except ValueError as err:
+        raise ReportFormatError(f'report is not valid JSON: {err}') from None
+    if isinstance(value, list):
+        if not value:
+            raise ReportFormatError('empty list: nothing to report')
+        if len(value) > MAX_REPORT_ITEMS:
+            raise ReportFormatError(f'report lists {len(value)} items; the limit is '
+                                    f'{MAX_REPORT_ITEMS} per message')
+        return [_item(v, f'item {i}') for i, v in enumerate(value)]
+    return [_item(value, 'report')]

@@ -1,0 +1,167 @@
+"""A planning session: the single entry point for reports, whichever face they come from.
+
+The ROS node, the command line and the tests all go through `Session.submit` (reports),
+`Session.undo` and `Session.reset`. With a journal, every accepted change is on disk before
+the call returns, and a new session on the same journal resumes where the last one was.
+"""
+from __future__ import annotations
+
+from typing import Callable, Optional, Union
+
+from .agents import AgentConfig
+from .graph import TaskGraph
+from .journal import JournalHeader, JournalWriter, move_aside, read_journal
+from .planner import HYPERARC, NODE, Outcome, Planner
+from .problems import JournalError, ReportFormatError
+from .reports import parse_report, ReportRequest
+
+
+class Session:
+    """One loaded graph, its planner state, and (optionally) its journal."""
+
+    def __init__(self, graph: TaskGraph, agents: Optional[AgentConfig] = None, *,
+                 auto_solve_parents: bool = False, lower_leaves: str = 'auto',
+                 journal_file: Optional[str] = None,
+                 log: Optional[Callable[[str], None]] = None):
+        self.planner = Planner(graph, agents, auto_solve_parents=auto_solve_parents,
+                               lower_leaves=lower_leaves)
+        self.graph = graph
+        self.journal_file = journal_file or None
+        self.journal_error: Optional[str] = None
+        self.replayed = 0
+        self._log = log or (lambda message: None)
+        self._journal: Optional[JournalWriter] = None
+        if self.journal_file:
+            self._open_journal()
+
+    @property
+    def header(self) -> JournalHeader:
+        return JournalHeader(self.graph.content_hash, self.graph.top.scope,
+                             self.planner.auto_solve_parents, self.planner.lower_leaves)
+
+    # ------------------------------------------------------------------------------------
+    def submit(self, kind: str, payload: Union[str, bytes]) -> list[Outcome]:
+        """Parse a payload (bare name, JSON object or list) and apply its items in order.
+        A payload that cannot be read is one rejected outcome; nothing is applied."""
+        try:
+            items = parse_report(payload)
+        except ReportFormatError as err:
+            text = payload if isinstance(payload, str) else payload[:200].decode(
+                'utf-8', 'replace')
+            return [Outcome(False, kind, _excerpt(text), None, f'malformed report: {err}')]
+        return self.submit_items(kind, items)
+
+    def submit_items(self, kind: str, items: list[ReportRequest]) -> list[Outcome]:
+        return [self.report(kind, item.name, item.graph, item.agent) for item in items]
+
+    def report(self, kind: str, name: str, scope: Optional[str] = None,
+               agent: Optional[str] = None) -> Outcome:
+        if self.journal_error:
+            return Outcome(False, kind, name, scope, 'refused: the journal cannot be '
+                           f'written ({self.journal_error}); progress would be lost', agent)
+        outcome = self.planner.report(kind, name, scope, agent)
+        if outcome.accepted and not self._record({
+                'op': 'report', 'kind': kind, 'graph': outcome.scope, 'name': name,
+                'agent': agent}):
+            self.planner.undo()
+            return Outcome(False, kind, name, outcome.scope, 'refused: the journal cannot '
+                           f'be written ({self.journal_error}); progress would be lost',
+                           agent)
+        return outcome
+
+    def undo(self) -> Outcome:
+        if self.journal_error:
+            return Outcome(False, 'undo', '', None, 'refused: the journal cannot be written '
+                           f'({self.journal_error})')
+        if not self.planner.history:
+            return self.planner.undo()
+        last = self.planner.history[-1]
+        if not self._record({'op': 'undo'}):
+            return Outcome(False, 'undo', last.name, last.scope, 'refused: the journal '
+                           f'cannot be written ({self.journal_error})')
+        return self.planner.undo()
+
+    def reset(self) -> Outcome:
+        if self.journal_error:
+            return Outcome(False, 'reset', '', None, 'refused: the journal cannot be written '
+                           f'({self.journal_error})')
+        if not self._record({'op': 'reset'}):
+            return Outcome(False, 'reset', '', None, 'refused: the journal cannot be written '
+                           f'({self.journal_error})')
+        self.planner.reset()
+        return Outcome(True, 'reset', '', None, 'back to the initial state')
+
+    def close(self) -> None:
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
+
+    # ------------------------------------------------------------------------------------
+    def _record(self, entry: dict) -> bool:
+        if self._journal is None:
+            return True
+        try:
+            self._journal.append(entry)
+            return True
+        except JournalError as err:
+            self.journal_error = str(err)
+            self._log(f'journal: {err}')
+            return False
+
+    def _open_journal(self) -> None:
+        path = self.journal_file
+        try:
+            contents = read_journal(path)
+        except JournalError as err:
+            aside = move_aside(path, 'damaged')
+            self._log(f'journal: {err}; moved it to {aside} and started fresh')
+            contents = None
+        truncate_at = None
+        fresh = contents is None or contents.header is None
+        if contents is not None:
+            for warning in contents.warnings:
+                self._log(f'journal: {warning}')
+            truncate_at = contents.torn_at
+            if contents.header is not None and contents.header != self.header:
+                aside = move_aside(path, 'foreign')
+                self._log(f'journal: {path} was written for another graph or other options '
+                          f'(graph {contents.header.graph}, hash '
+                          f'{contents.header.graph_hash[:12]}); moved it to {aside} and '
+                          'started fresh')
+                fresh = True
+            elif contents.header is not None:
+                self.replayed = replay(self.planner, contents.entries, self._log)
+        try:
+            self._journal = JournalWriter(path, self.header, truncate_at=truncate_at,
+                                          fresh=fresh)
+        except JournalError as err:
+            self.journal_error = str(err)
+            self._log(f'journal: {err}')
+
+
+def replay(planner: Planner, entries, log: Callable[[str], None]) -> int:
+    """Apply journal entries through the same calls as live reports; return how many."""
+    applied = 0
+    for number, entry in enumerate(entries, start=2):
+        op = entry.get('op')
+        if op == 'report' and entry.get('kind') in (NODE, HYPERARC):
+            outcome = planner.report(entry['kind'], str(entry.get('name')),
+                                     entry.get('graph'), entry.get('agent'))
+            if not outcome.accepted:
+                log(f'journal line {number}: {entry.get("kind")} {entry.get("name")} was '
+                    f'not accepted on replay ({outcome.reason}); skipped')
+                continue
+        elif op == 'undo':
+            planner.undo()
+        elif op == 'reset':
+            planner.reset()
+        else:
+            log(f'journal line {number}: unknown entry {entry!r}; skipped')
+            continue
+        applied += 1
+    return applied
+
+
+def _excerpt(text: str) -> str:
+    text = text.strip()
+    return text if len(text) <= 60 else text[:57] + '...'
