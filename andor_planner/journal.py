@@ -5,7 +5,7 @@ what a report means. A journal for another graph or other options is never repla
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import json
 import os
 import time
@@ -22,9 +22,12 @@ class JournalHeader:
     graph: str
     auto_solve_parents: bool
     lower_leaves: str
+    #: Where the graph was loaded from: a hint for `andor replay`, not part of identity.
+    graph_file: str = field(default='', compare=False)
 
     def as_dict(self) -> dict:
         return {'schema': SCHEMA_JOURNAL, 'graph': self.graph, 'graph_hash': self.graph_hash,
+                'graph_file': self.graph_file,
                 'options': {'auto_solve_parents': self.auto_solve_parents,
                             'lower_leaves': self.lower_leaves}}
 
@@ -37,7 +40,7 @@ class JournalHeader:
             return None
         return cls(str(data.get('graph_hash')), str(data.get('graph')),
                    options.get('auto_solve_parents') is True,
-                   str(options.get('lower_leaves')))
+                   str(options.get('lower_leaves')), str(data.get('graph_file') or ''))
 
 
 @dataclass(frozen=True, slots=True)

@@ -6,6 +6,7 @@ the call returns, and a new session on the same journal resumes where the last o
 """
 from __future__ import annotations
 
+import os
 from typing import Callable, Optional, Union
 
 from .agents import AgentConfig
@@ -37,7 +38,8 @@ class Session:
     @property
     def header(self) -> JournalHeader:
         return JournalHeader(self.graph.content_hash, self.graph.top.scope,
-                             self.planner.auto_solve_parents, self.planner.lower_leaves)
+                             self.planner.auto_solve_parents, self.planner.lower_leaves,
+                             os.path.abspath(self.graph.path))
 
     # ------------------------------------------------------------------------------------
     def submit(self, kind: str, payload: Union[str, bytes]) -> list[Outcome]:
