@@ -1,0 +1,364 @@
+"""The `andor` command line: validate, show, plan, simulate, replay, dot, generate.
+
+Exit codes: 0 fine, 1 the graph has errors (or a run ends in a dead end), 2 bad usage.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import sys
+from typing import Optional, Sequence
+
+from . import __version__
+from .agents import AgentConfig, AgentsFileError, load_agents_file
+from .documents import cost_json, dumps, item_json, plan_document
+from .dot import to_dot
+from .generate import write_table
+from .graph import check_graph, TaskGraph
+from .journal import read_journal
+from .planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Planner
+from .problems import AndOrError, JournalError
+from .session import replay, Session
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+class _Failure(Exception):
+    """An ordinary error: print it, exit 1, no traceback."""
+
+
+def _fmt(cost) -> str:
+    value = cost_json(cost)
+    return 'null' if value is None else f'{value:g}' if isinstance(value, float) else str(
+        value)
+
+
+def _load(path: str, quiet: bool = False) -> TaskGraph:
+    graph, problems = check_graph(path)
+    errors = [p for p in problems if p.is_error]
+    if errors or graph is None:
+        for p in problems:
+            print(p, file=sys.stderr)
+        raise _Failure(f'{path}: {len(errors)} error(s); nothing was loaded '
+                       f'(run "andor validate {path}" for details)')
+    if not quiet:
+        for p in problems:
+            print(p, file=sys.stderr)
+    return graph
+
+
+def _agents(args) -> AgentConfig:
+    if getattr(args, 'agents_file', None):
+        try:
+            return load_agents_file(args.agents_file, human_suffix=args.human_suffix)
+        except AgentsFileError as err:
+            raise _Failure(str(err)) from None
+    if args.human_suffix is not None:
+        return AgentConfig(human_suffix=args.human_suffix)
+    return AgentConfig()
+
+
+def _planner(args, quiet: bool = False) -> Planner:
+    graph = _load(args.file, quiet)
+    return Planner(graph, _agents(args), auto_solve_parents=args.auto_solve_parents,
+                   lower_leaves=args.lower_leaves)
+
+
+# ---------------------------------------------------------------------------------------
+def cmd_validate(args) -> int:
+    everything = []
+    failed = False
+    for path in args.files:
+        graph, problems = check_graph(path)
+        everything.extend(problems)
+        errors = sum(p.is_error for p in problems)
+        warnings = len(problems) - errors
+        failed |= errors > 0 or graph is None
+        if args.json:
+            continue
+        for p in problems:
+            print(p)
+        if graph is not None and not errors:
+            print(f'{path}: ok: {len(graph.instances)} graph instance(s), {len(graph.nodes)} '
+                  f'nodes, {len(graph.arcs)} hyper-arcs'
+                  + (f', {warnings} warning(s)' if warnings else ''))
+        else:
+            print(f'{path}: {errors} error(s), {warnings} warning(s); not loadable')
+    if args.json:
+        print(json.dumps([p.as_dict() for p in everything], indent=1))
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def cmd_show(args) -> int:
+    planner = _planner(args, quiet=args.json)
+    g = planner.graph
+    per_agent: dict[str, int] = {}
+    for agent in planner.arc_agent:
+        per_agent[agent] = per_agent.get(agent, 0) + 1
+    doc = {
+        'graph': g.top.scope,
+        'file': g.path,
+        'files': len(g.files),
+        'instances': len(g.instances),
+        'nodes': len(g.nodes),
+        'hyperarcs': len(g.arcs),
+        'depth': g.depth,
+        'best_cost': cost_json(planner.remaining_cost),
+        'agents': per_agent,
+        'warnings': len(g.warnings),
+        'instance_list': [{'graph': i.scope, 'file': i.file, 'nodes': len(i.nodes),
+                           'hyperarcs': len(i.arcs)} for i in g.instances],
+    }
+    if args.json:
+        print(json.dumps(doc, indent=1))
+        return EXIT_OK
+    print(f'graph:      {doc["graph"]} ({g.path})')
+    print(f'files:      {doc["files"]}')
+    print(f'instances:  {doc["instances"]} (depth {doc["depth"]})')
+    print(f'nodes:      {doc["nodes"]} over all instances')
+    print(f'hyper-arcs: {doc["hyperarcs"]} over all instances')
+    print(f'best cost:  {_fmt(planner.remaining_cost)}')
+    print('agents:     ' + ', '.join(f'{a} ({n} arcs)' for a, n in per_agent.items()))
+    shown = g.instances[:40]
+    width = max(len(i.scope) for i in shown)
+    for inst in shown:
+        print(f'  {inst.scope:<{width}}  {len(inst.nodes):>5} nodes {len(inst.arcs):>5} '
+              f'hyper-arcs  {inst.file}')
+    if len(g.instances) > len(shown):
+        print(f'  ... and {len(g.instances) - len(shown)} more instances (see --json)')
+    return EXIT_OK
+
+
+def cmd_plan(args) -> int:
+    planner = _planner(args, quiet=args.json)
+    doc = plan_document(planner)
+    if args.json:
+        print(json.dumps(doc, indent=1))
+        return EXIT_FAILED if doc['dead_end'] else EXIT_OK
+    if doc['dead_end']:
+        print(f'dead end: {doc["dead_end_reason"]}')
+        return EXIT_FAILED
+    print(f'{doc["graph"]}: {len(doc["steps"])} steps, remaining cost '
+          f'{_fmt(planner.remaining_cost)}')
+    for number, step in enumerate(doc['steps'], start=1):
+        who = f' by {step["agent"]}' if step['kind'] == HYPERARC else ''
+        now = '  (feasible now)' if step['feasible'] else ''
+        print(f'{number:4}. {step["kind"]:<8} {step["graph"]} {step["name"]}{who} '
+              f'cost {_fmt(step["cost"])}{now}')
+    return EXIT_OK
+
+
+def _choose(policy: str, feasible: list, rng: random.Random):
+    if policy == 'random':
+        return rng.choice(feasible) if feasible else None
+    costed = [(item, cost) for item, cost in feasible if cost is not None]
+    if not costed:
+        return None
+    return min(costed, key=lambda ic: (ic[1], ic[0].kind != NODE, ic[0].id))
+
+
+def cmd_simulate(args) -> int:
+    graph = _load(args.file, quiet=args.json)
+    session = Session(graph, _agents(args), auto_solve_parents=args.auto_solve_parents,
+                      lower_leaves=args.lower_leaves, journal_file=args.journal,
+                      log=lambda message: print(message, file=sys.stderr))
+    planner = session.planner
+    rng = random.Random(args.seed)
+    step = 0
+    limit = 4 * (len(graph.nodes) + len(graph.arcs)) + 10
+    while not planner.solved and not planner.dead_end and step < limit:
+        feasible = planner.feasible()
+        choice = _choose(args.policy, feasible, rng)
+        if choice is None:
+            break
+        item, _ = choice
+        if args.json:
+            print(dumps({'step': step,
+                         'feasible': [item_json(planner, i, c) for i, c in feasible],
+                         'chosen': item_json(planner, item, choice[1])}))
+        else:
+            shown = ', '.join(f'{"N" if i.kind == NODE else "H"} '
+                              f'{i.name if i.scope == graph.top.scope else i.scope + ":" + i.name}'
+                              f' {_fmt(c)}' for i, c in feasible)
+            print(f'step {step} feasible: {shown}  -> solve {item.kind} {item.name}')
+        outcome = session.report(item.kind, item.name, item.scope)
+        if not outcome.accepted:  # pragma: no cover - the planner offered it
+            raise _Failure(f'the planner rejected an offered item: {outcome.reason}')
+        step += 1
+    summary = {'solved': planner.solved, 'steps': step, 'dead_end': planner.dead_end,
+               'dead_end_reason': planner.dead_end_reason(),
+               'remaining_cost': cost_json(planner.remaining_cost)}
+    session.close()
+    if args.json:
+        print(dumps(summary))
+    elif planner.solved:
+        print(f'solved in {step} steps')
+    else:
+        print(f'dead end after {step} steps: {summary["dead_end_reason"]}')
+    return EXIT_OK if planner.solved else EXIT_FAILED
+
+
+def cmd_replay(args) -> int:
+    try:
+        contents = read_journal(args.journal)
+    except JournalError as err:
+        raise _Failure(str(err)) from None
+    if contents.header is None:
+        raise _Failure(f'{args.journal}: empty or missing journal')
+    for warning in contents.warnings:
+        print(warning, file=sys.stderr)
+    graph_file = args.graph or contents.header.graph_file
+    if not graph_file:
+        raise _Failure('the journal does not name its graph file; pass --graph FILE')
+    graph = _load(graph_file, quiet=True)
+    if graph.content_hash != contents.header.graph_hash:
+        raise _Failure(f'{args.journal} was written for another version of the graph '
+                       f'(hash {contents.header.graph_hash[:12]}, {graph_file} has '
+                       f'{graph.content_hash[:12]})')
+    planner = Planner(graph, _agents(args),
+                      auto_solve_parents=contents.header.auto_solve_parents,
+                      lower_leaves=contents.header.lower_leaves)
+    applied = replay(planner, contents.entries, lambda m: print(m, file=sys.stderr))
+    doc = plan_document(planner)
+    doc['journal_entries'] = applied
+    if args.json:
+        print(json.dumps(doc, indent=1))
+    else:
+        print(f'{args.journal}: {applied} entries replayed on {graph_file}')
+        print(f'solved: {doc["solved"]}, dead end: {doc["dead_end"]}, remaining cost: '
+              f'{_fmt(planner.remaining_cost)}, progress {doc["progress"]["done"]}/'
+              f'{doc["progress"]["done"] + doc["progress"]["remaining"]}')
+        for item in doc['feasible']:
+            print(f'  feasible {item["kind"]:<8} {item["graph"]} {item["name"]} cost '
+                  f'{_fmt(item["cost"])}')
+    return EXIT_OK
+
+
+def cmd_dot(args) -> int:
+    planner = _planner(args, quiet=True)
+    text = to_dot(planner)
+    if args.output:
+        with open(args.output, 'w', encoding='utf-8') as stream:
+            stream.write(text)
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
+def cmd_generate(args) -> int:
+    top = write_table(args.output, args.legs, args.hierarchical)
+    print(top)
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------------------
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError('must be at least 1')
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='andor', description='Load, check and plan hierarchical AND/OR task graphs '
+        '(the planning core of the andor_planner ROS 2 package).',
+        epilog='Exit codes: 0 fine, 1 the graph has errors or the run ends in a dead end, '
+        '2 bad usage.')
+    parser.add_argument('--version', action='version', version=f'andor {__version__}')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+
+    def planner_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument('file', metavar='FILE', help='top-level graph file')
+        p.add_argument('--agents-file', metavar='YAML', help='assign arcs to agents')
+        p.add_argument('--human-suffix', metavar='SUFFIX', default=None,
+                       help='arcs whose name ends in this are the human\'s (default _human)')
+        p.add_argument('--lower-leaves', choices=LOWER_LEAVES_MODES, default='auto',
+                       help='auto: leaves of a lower graph are solved when it becomes active; '
+                       'report: the client reports them (the reference\'s behaviour)')
+        p.add_argument('--auto-solve-parents', action='store_true',
+                       help='solve the parent of a solved arc at once instead of waiting for '
+                       'a node report')
+
+    p = sub.add_parser('validate', help='check graph files; print every problem',
+                       description='Check graph files and every lower-level file they name. '
+                       'Prints every problem with file:line:column; exit 1 on errors.')
+    p.add_argument('files', nargs='+', metavar='FILE')
+    p.add_argument('--json', action='store_true', help='print the problems as a JSON list')
+    p.set_defaults(run=cmd_validate)
+
+    p = sub.add_parser('show', help='counts, depth, instances, agents, best cost')
+    planner_options(p)
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(run=cmd_show)
+
+    p = sub.add_parser('plan', help='the least-cost plan from the initial state')
+    planner_options(p)
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(run=cmd_plan)
+
+    p = sub.add_parser('simulate', help='play the protocol to the end, print each step',
+                       description='Play the report protocol against the planner with a '
+                       'client policy until the graph is solved or a dead end is reached.')
+    planner_options(p)
+    p.add_argument('--policy', choices=('cheapest', 'random'), default='cheapest',
+                   help='cheapest: least cost, nodes before arcs on ties, then file order; '
+                   'random: any feasible item')
+    p.add_argument('--seed', type=int, default=0, help='seed of the random policy')
+    p.add_argument('--journal', metavar='FILE', help='journal the run (resumes if it exists)')
+    p.add_argument('--json', action='store_true', help='one JSON object per step, then a '
+                   'summary line')
+    p.set_defaults(run=cmd_simulate)
+
+    p = sub.add_parser('replay', help='print the state a journal leads to')
+    p.add_argument('journal', metavar='JOURNAL')
+    p.add_argument('--graph', metavar='FILE', help='graph file (default: the one the '
+                   'journal names)')
+    p.add_argument('--agents-file', metavar='YAML')
+    p.add_argument('--human-suffix', metavar='SUFFIX', default=None)
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(run=cmd_replay)
+
+    p = sub.add_parser('dot', help='Graphviz DOT of the graph in its initial state')
+    planner_options(p)
+    p.add_argument('-o', '--output', metavar='FILE.dot')
+    p.set_defaults(run=cmd_dot)
+
+    p = sub.add_parser('generate', help='write a generated graph family')
+    gen = p.add_subparsers(dest='family', metavar='FAMILY', required=True)
+    t = gen.add_parser('table', help='the table assembly of the T-RO paper',
+                       description='Flat: 3N+3 nodes, 5N+2 arcs, 4^N solution trees. '
+                       'Hierarchical: one arc per leg refined by basic_connection.txt.')
+    t.add_argument('--legs', type=_positive, required=True, metavar='N')
+    t.add_argument('--hierarchical', action='store_true')
+    t.add_argument('-o', '--output', metavar='DIR', default='.',
+                   help='folder to write into (default: current folder)')
+    t.set_defaults(run=cmd_generate)
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except _Failure as err:
+        print(f'andor: {err}', file=sys.stderr)
+        return EXIT_FAILED
+    except BrokenPipeError:  # pragma: no cover - `andor ... | head`
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
+    except (AndOrError, OSError) as err:
+        print(f'andor: {err}', file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())
