@@ -9,11 +9,15 @@ Costs are a dynamic programme over the AND/OR DAG (never an enumeration of solut
   while feasible, else its cost plus the best producing arc).
 * ``arc_below[a]``: the arc's cost plus ``below`` of its children; a refined arc costs what
   its lower graph's root still costs (the lower root is one more input of the arc).
-* ``above[n]``: least cost of the rest of a complete solution that needs n.
-* ``through[a]``: least cost of a complete solution that uses arc a.
+* ``regret[n]``: how much more than the best remaining solution (``below[root]``) the best
+  complete solution that needs n costs; ``arc_regret[a]`` the same for solutions using arc a.
+  So an item's cost is ``below[root] + regret``.
 
-After a report only the items whose values change are recomputed: upwards (by topological
-rank) for ``below``, then downwards for ``above``.
+Regrets are relative to the root on purpose: solving a step of the best solution lowers the
+root's cost, and with absolute values every item of the graph would change; relative to the
+root almost nothing does. After a report only the items whose values change are recomputed:
+upwards (by topological rank) for ``below``, then downwards for the regrets. The undo log
+holds only protocol state; undo reverts it and recomputes the costs the same incremental way.
 """
 from __future__ import annotations
 
@@ -157,9 +161,9 @@ class Planner:
         self.feasible_nodes: set[int] = set()
         self.enabled_arcs: set[int] = set()
         self.below: list[Number] = [0] * n_nodes
-        self.above: list[Number] = [INF] * n_nodes
+        self.regret: list[Number] = [INF] * n_nodes
         self.arc_below: list[Number] = [INF] * n_arcs
-        self.through: list[Number] = [INF] * n_arcs
+        self.arc_regret: list[Number] = [INF] * n_arcs
         self._counters = [0, 0]   # accepted reports, revision
         self.history: list[_Accepted] = []
         self._log: list = []
@@ -184,9 +188,9 @@ class Planner:
                 self.arc_below[item - n_nodes] = self._arc_below(item - n_nodes)
         for item in reversed(order):
             if item < n_nodes:
-                self.above[item] = self._node_above(item)
+                self.regret[item] = self._node_regret(item)
             else:
-                self.through[item - n_nodes] = self._arc_through(item - n_nodes)
+                self.arc_regret[item - n_nodes] = self._arc_regret(item - n_nodes)
 
     # ------------------------------------------------------------------------------------
     # queries
@@ -269,12 +273,12 @@ class Planner:
 
     def node_cost(self, n: int) -> Optional[Number]:
         """Least remaining cost of a complete solution that needs node n (None: none)."""
-        value = self.above[n] + self.below[n]
+        value = self.below[self.graph.root] + self.regret[n]
         return None if value == INF else value
 
     def arc_cost(self, a: int) -> Optional[Number]:
         """Least remaining cost of a complete solution that uses arc a (None: none)."""
-        value = self.through[a]
+        value = self.below[self.graph.root] + self.arc_regret[a]
         return None if value == INF else value
 
     def feasible(self) -> list[tuple[Item, Optional[Number]]]:
@@ -360,7 +364,7 @@ class Planner:
         taken_nodes: set[int] = set()
         arcs = self.graph.arcs
         ranked = sorted((c, a) for a in self.feasible_arc_ids()
-                        if (c := self.through[a]) != INF)
+                        if (c := self.arc_regret[a]) != INF)
         for _, a in ranked:
             agent = self.arc_agent[a]
             if result.get(agent) is not None:
@@ -463,14 +467,22 @@ class Planner:
         if not self.history:
             return Outcome(False, 'undo', '', None, 'nothing to undo')
         record = self.history.pop()
+        node_state = (self.status, self.consumed_by)
+        arc_state = (self.arc_solved, self.blocked)
         for container, key, old in reversed(record.log):
             if isinstance(container, set):
                 if old:
                     container.add(key)
                 else:
                     container.discard(key)
-            else:
-                container[key] = old
+                continue
+            container[key] = old
+            if any(container is c for c in node_state):
+                self._dirty_nodes.add(key)
+            elif any(container is c for c in arc_state):
+                self._dirty_arcs.add(key)
+        self._log = []
+        self._update_costs()
         self._counters[1] += 1
         return Outcome(True, 'undo', record.name, record.scope,
                        f'took back the report of {record.kind} {record.name}')
@@ -627,100 +639,109 @@ class Planner:
             total += below[i]
         return total
 
-    def _node_above(self, n: int) -> Number:
+    def _node_regret(self, n: int) -> Number:
         if n == self.graph.root:
             return 0
-        through = self.through
-        own = self.below[n]
-        if own == INF:
+        if self.below[n] == INF:
             return INF
+        arc_regret = self.arc_regret
         best = INF
         for a in self._dp_users[n]:
-            t = through[a]
-            if t < best:
-                best = t
-        return INF if best == INF else best - own
+            r = arc_regret[a]
+            if r < best:
+                best = r
+        return best
 
-    def _arc_through(self, a: int) -> Number:
+    def _arc_regret(self, a: int) -> Number:
+        """regret[parent] plus how much worse a is than the parent's best arc."""
         p = self._parent[a]
         if self.status[p] != OPEN:
             return INF
         ab = self.arc_below[a]
-        up = self.above[p]
-        if ab == INF or up == INF:
+        up = self.regret[p]
+        bp = self.below[p]
+        if ab == INF or up == INF or bp == INF:
             return INF
-        return up + self._ncost[p] + ab
+        return up + self._ncost[p] + ab - bp
 
     def _update_costs(self) -> None:
-        """Recompute only what the last changes can reach."""
+        """Recompute only what the last changes can reach (values are not logged)."""
         n_nodes = self._n
         rank = self._rank
-        put = self._put
+        below, arc_below = self.below, self.arc_below
+        regret, arc_regret = self.regret, self.arc_regret
+        producers, dp_users, inputs, parent = (self._producers, self._dp_users, self._inputs,
+                                               self._parent)
+        nodes = self.graph.nodes
         heap: list[tuple[int, int]] = []
         queued: set[int] = set()
+        heappush, heappop = heapq.heappush, heapq.heappop
 
         def push(item: int) -> None:
             if item not in queued:
                 queued.add(item)
-                heapq.heappush(heap, (rank[item], item))
+                heappush(heap, (rank[item], item))
 
         for n in self._dirty_nodes:
             push(n)
-            for a in self.graph.nodes[n].users:
+            for a in nodes[n].users:
                 push(n_nodes + a)
         for a in self._dirty_arcs:
             push(n_nodes + a)
         changed_nodes: list[int] = []
         changed_arcs: list[int] = []
         while heap:
-            _, item = heapq.heappop(heap)
+            item = heappop(heap)[1]
             if item < n_nodes:
                 value = self._node_below(item)
-                if value != self.below[item]:
-                    put(self.below, item, value)
+                if value != below[item]:
+                    below[item] = value
                     changed_nodes.append(item)
-                    for a in self._dp_users[item]:
+                    for a in dp_users[item]:
                         push(n_nodes + a)
             else:
                 a = item - n_nodes
                 value = self._arc_below(a)
-                if value != self.arc_below[a]:
-                    put(self.arc_below, a, value)
+                if value != arc_below[a]:
+                    arc_below[a] = value
                     changed_arcs.append(a)
-                    push(self._parent[a])
-        # Downwards: through of arcs, above of nodes, parents first.
+                    push(parent[a])
+        # Downwards, parents first. A changed below[p] changes the regret of every arc
+        # producing p; a changed arc_below changes that arc's regret.
         heap = []
         queued = set()
 
         def push_down(item: int) -> None:
             if item not in queued:
                 queued.add(item)
-                heapq.heappush(heap, (-rank[item], item))
+                heappush(heap, (-rank[item], item))
 
         for n in changed_nodes:
             push_down(n)
+            for a in producers[n]:
+                push_down(n_nodes + a)
         for a in changed_arcs:
             push_down(n_nodes + a)
         for a in self._dirty_arcs:
             push_down(n_nodes + a)
         for n in self._dirty_nodes:
             push_down(n)
-            for a in self._producers[n]:
+            for a in producers[n]:
                 push_down(n_nodes + a)
         while heap:
-            _, item = heapq.heappop(heap)
+            item = heappop(heap)[1]
             if item < n_nodes:
-                value = self._node_above(item)
-                if value != self.above[item]:
-                    put(self.above, item, value)
-                    for a in self._producers[item]:
+                value = self._node_regret(item)
+                if value != regret[item]:
+                    regret[item] = value
+                    for a in producers[item]:
                         push_down(n_nodes + a)
             else:
                 a = item - n_nodes
-                value = self._arc_through(a)
-                if value != self.through[a]:
-                    put(self.through, a, value)
-                    for i in self._inputs[a]:
+                value = self._arc_regret(a)
+                if value != arc_regret[a]:
+                    arc_regret[a] = value
+                    for i in inputs[a]:
                         push_down(i)
         self._dirty_nodes = set()
         self._dirty_arcs = set()
