@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 import re
-from typing import Optional, Union
+from typing import NamedTuple, Optional, Union
 
 from .problems import ERROR, Problem, WARNING
 
@@ -29,8 +29,9 @@ _DECIMAL = re.compile(r'([0-9]+\.[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\Z|[0-9]+[eE]
 _NEGATIVE = re.compile(r'-([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\Z')
 
 
-@dataclass(frozen=True, slots=True)
-class Token:
+class Token(NamedTuple):
+    """One whitespace-separated word of a file, with its 1-based position."""
+
     text: str
     line: int
     column: int
@@ -92,9 +93,16 @@ def tokenize(text: str) -> tuple[list[Token], dict[int, list[int]]]:
         hash_at = line.find('#')
         if hash_at >= 0:
             line = line[:hash_at]
-        for match in re.finditer(r'\S+', line):
-            by_line.setdefault(line_no, []).append(len(tokens))
-            tokens.append(Token(match.group(), line_no, match.start() + 1))
+        words = line.split()
+        if not words:
+            continue
+        first = len(tokens)
+        at = 0
+        for word in words:
+            at = line.index(word, at)
+            tokens.append(Token(word, line_no, at + 1))
+            at += len(word)
+        by_line[line_no] = list(range(first, len(tokens)))
     return tokens, by_line
 
 

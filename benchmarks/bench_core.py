@@ -33,14 +33,16 @@ def measure(path: str, lower_leaves: str) -> dict:
     from andor_planner.graph import load_graph
     from andor_planner.planner import NODE, Planner
 
+    # Peak memory of loading, traced in a first pass (tracing slows allocation down).
     tracemalloc.start()
+    Planner(load_graph(path), lower_leaves=lower_leaves).feasible()
+    _, peak_load = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
     t0 = time.perf_counter()
     graph = load_graph(path)
     planner = Planner(graph, lower_leaves=lower_leaves)
     first = planner.feasible()
     t_load = time.perf_counter() - t0
-    _, peak_load = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
     reports = 0
     t1 = time.perf_counter()
     feasible = first
