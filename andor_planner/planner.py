@@ -118,6 +118,15 @@ class Planner:
         self._producers = [n.producers for n in g.nodes]
         self._rank = self._topological_ranks(n_nodes)
         self._n = n_nodes
+        self._root = g.root
+        self._node_items = tuple(Item(NODE, n.id, g.instances[n.instance].scope, n.name)
+                                 for n in g.nodes)
+        self._arc_items = tuple(Item(HYPERARC, a.id, g.instances[a.instance].scope, a.name)
+                                for a in g.arcs)
+        self._node_instance = tuple(n.instance for n in g.nodes)
+        self._arc_instance = tuple(a.instance for a in g.arcs)
+        self._refined = tuple(a.lower is not None for a in g.arcs)
+        self._active: dict[int, bool] = {}   # instance -> active, valid for one revision
         self.reset()
 
     # ------------------------------------------------------------------------------------
@@ -170,6 +179,7 @@ class Planner:
         self._effects: list[str] = []
         self._dirty_nodes: set[int] = set()
         self._dirty_arcs: set[int] = set()
+        self._active = {}
         self._activate(0)
         self._log = []
         self._effects = []
@@ -209,33 +219,33 @@ class Planner:
 
     @property
     def remaining_cost(self) -> Optional[Cost]:
-        value = self.below[self.graph.root]
+        value = self.below[self._root]
         return None if value == INF else value
 
     @property
     def dead_end(self) -> bool:
-        return not self.solved and self.below[self.graph.root] == INF
+        return not self.solved and self.below[self._root] == INF
 
     def instance_active(self, inst: int) -> bool:
         """A lower instance is active while its upper arc is feasible and unsolved."""
-        g = self.graph
-        while inst:
-            upper = g.instances[inst].upper_arc
-            if not self._arc_enabled(upper):
-                return False
-            inst = g.arcs[upper].instance
-        return True
+        if not inst:
+            return True
+        known = self._active.get(inst)
+        if known is not None:
+            return known
+        upper = self.graph.instances[inst].upper_arc
+        active = self._arc_enabled(upper) and self.instance_active(self._arc_instance[upper])
+        self._active[inst] = active
+        return active
 
     def _arc_enabled(self, a: int) -> bool:
         return (a in self.enabled_arcs and self.status[self._parent[a]] == OPEN)
 
     def node_item(self, n: int) -> Item:
-        g = self.graph
-        return Item(NODE, n, g.instances[g.nodes[n].instance].scope, g.nodes[n].name)
+        return self._node_items[n]
 
     def arc_item(self, a: int) -> Item:
-        g = self.graph
-        return Item(HYPERARC, a, g.instances[g.arcs[a].instance].scope, g.arcs[a].name)
+        return self._arc_items[a]
 
     def node_offered(self, n: int) -> bool:
         return self.status[n] == FEASIBLE and self.instance_active(self.graph.nodes[n].instance)
@@ -245,46 +255,36 @@ class Planner:
                 and self.instance_active(self.graph.arcs[a].instance))
 
     def feasible_node_ids(self) -> list[int]:
-        active: dict[int, bool] = {}
-        out = []
-        nodes = self.graph.nodes
-        for n in sorted(self.feasible_nodes):
-            inst = nodes[n].instance
-            if inst not in active:
-                active[inst] = self.instance_active(inst)
-            if active[inst]:
-                out.append(n)
-        return out
+        active, of = self.instance_active, self._node_instance
+        return [n for n in sorted(self.feasible_nodes) if active(of[n])]
 
     def feasible_arc_ids(self) -> list[int]:
-        active: dict[int, bool] = {}
-        out = []
-        arcs = self.graph.arcs
-        status, parent = self.status, self._parent
-        for a in sorted(self.enabled_arcs):
-            if status[parent[a]] != OPEN or arcs[a].lower is not None:
-                continue
-            inst = arcs[a].instance
-            if inst not in active:
-                active[inst] = self.instance_active(inst)
-            if active[inst]:
-                out.append(a)
-        return out
+        active, of = self.instance_active, self._arc_instance
+        status, parent, refined = self.status, self._parent, self._refined
+        return [a for a in sorted(self.enabled_arcs)
+                if status[parent[a]] == OPEN and not refined[a] and active(of[a])]
 
     def node_cost(self, n: int) -> Optional[Number]:
         """Least remaining cost of a complete solution that needs node n (None: none)."""
-        value = self.below[self.graph.root] + self.regret[n]
+        value = self.below[self._root] + self.regret[n]
         return None if value == INF else value
 
     def arc_cost(self, a: int) -> Optional[Number]:
         """Least remaining cost of a complete solution that uses arc a (None: none)."""
-        value = self.below[self.graph.root] + self.arc_regret[a]
+        value = self.below[self._root] + self.arc_regret[a]
         return None if value == INF else value
 
     def feasible(self) -> list[tuple[Item, Optional[Number]]]:
         """Offered items with their costs: nodes first, then arcs, each in file order."""
-        out = [(self.node_item(n), self.node_cost(n)) for n in self.feasible_node_ids()]
-        out += [(self.arc_item(a), self.arc_cost(a)) for a in self.feasible_arc_ids()]
+        root_cost = self.below[self._root]
+        if root_cost == INF:
+            return ([(self._node_items[n], None) for n in self.feasible_node_ids()]
+                    + [(self._arc_items[a], None) for a in self.feasible_arc_ids()])
+        regret, arc_regret = self.regret, self.arc_regret
+        out = [(self._node_items[n], None if regret[n] == INF else root_cost + regret[n])
+               for n in self.feasible_node_ids()]
+        out += [(self._arc_items[a], None if arc_regret[a] == INF else root_cost + arc_regret[a])
+                for a in self.feasible_arc_ids()]
         return out
 
     def dead_end_reason(self) -> Optional[str]:
@@ -482,6 +482,7 @@ class Planner:
             elif any(container is c for c in arc_state):
                 self._dirty_arcs.add(key)
         self._log = []
+        self._active.clear()
         self._update_costs()
         self._counters[1] += 1
         return Outcome(True, 'undo', record.name, record.scope,
@@ -544,6 +545,8 @@ class Planner:
     # ------------------------------------------------------------------------------------
     # state changes (all logged)
     def _put(self, container: list, key: int, value) -> None:
+        if container is self.status:   # activity depends on the upper arcs' parents
+            self._active.clear()
         old = container[key]
         if old != value or type(old) is not type(value):
             self._log.append((container, key, old))
@@ -551,11 +554,13 @@ class Planner:
 
     def _set_add(self, container: set, key: int) -> None:
         if key not in container:
+            self._active.clear()
             self._log.append((container, key, False))
             container.add(key)
 
     def _set_discard(self, container: set, key: int) -> None:
         if key in container:
+            self._active.clear()
             self._log.append((container, key, True))
             container.discard(key)
 
