@@ -1,0 +1,167 @@
+"""An example executor: how a robot (or a simulated human) talks to the planner node.
+
+For each of its agents it follows ``<planner>/<agent>/next_action``, "executes" the hyper-arc
+(waits ``--delay`` seconds on a timer, never blocking the executor) and reports it on
+``<planner>/solved_hyperarcs`` as ``{"name", "graph", "agent"}``. With ``--confirm-states``
+(the default) it also plays perception: every node ``<planner>/feasible`` offers is confirmed
+on ``<planner>/solved_nodes``. Beside the planner on the shipped graph, ``--agent robot``
+alone plays the table assembly to the end; add ``--agent human`` to simulate the human too.
+
+    example_executor --agent robot --agent human --delay 0.5 --exit-when-solved
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Optional
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.timer import Timer
+from rclpy.utilities import remove_ros_args
+from std_msgs.msg import String
+
+#: Matches the planner's latched outputs, so the current state arrives on joining.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+def split_scoped_name(scoped: str) -> tuple[str, str]:
+    """``TableAssembly:h1:ConnectLegPlate:h2`` -> (``TableAssembly:h1:ConnectLegPlate``,
+    ``h2``): the arc name is the last field, the scope all before it."""
+    scope, _, name = scoped.rpartition(':')
+    return scope, name
+
+
+class ExampleExecutor(Node):
+    """Executes the next actions the planner gives its agents, and confirms states.
+
+    Subscriptions: ``<planner>/<agent>/next_action`` for each agent and, with confirm_states,
+    ``<planner>/feasible`` (both latched). Publishers: ``<planner>/solved_hyperarcs`` and
+    ``<planner>/solved_nodes`` (reliable, keep-last 1000).
+    """
+
+    def __init__(self, agents: list[str], delay: float, planner: str = '/andor_planner',
+                 confirm_states: bool = True, exit_when_solved: bool = False, **kwargs):
+        super().__init__('example_executor', **kwargs)
+        self.delay = delay
+        self.exit_when_solved = exit_when_solved
+        self.done = False
+        planner = planner.rstrip('/')
+        self._arcs_pub = self.create_publisher(String, f'{planner}/solved_hyperarcs',
+                                               REPORT_QOS)
+        self._nodes_pub = self.create_publisher(String, f'{planner}/solved_nodes', REPORT_QOS)
+        # Per agent: the action the planner wants now, and the one being executed.
+        self._wanted: dict[str, str] = {}
+        self._running: dict[str, tuple[str, Timer]] = {}
+        for agent in agents:
+            self.create_subscription(
+                String, f'{planner}/{agent}/next_action',
+                lambda msg, agent=agent: self._on_next_action(agent, msg.data), LATCHED_QOS)
+        # Nodes already confirmed and still offered: not confirmed twice while the planner
+        # works through the report.
+        self._confirmed: set[tuple[str, str]] = set()
+        self._confirm_states = confirm_states
+        if confirm_states or exit_when_solved:
+            self.create_subscription(String, f'{planner}/feasible', self._on_feasible,
+                                     LATCHED_QOS)
+        self.get_logger().info(f'executing for {", ".join(agents)} (delay {delay} s), '
+                               f'planner {planner}; confirming states: {confirm_states}')
+
+    def _on_next_action(self, agent: str, action: str) -> None:
+        self._wanted[agent] = action
+        if action and agent not in self._running:
+            self._start(agent, action)
+
+    def _start(self, agent: str, action: str) -> None:
+        self.get_logger().info(f'{agent}: executing {action}')
+        timer = self.create_timer(self.delay, lambda: self._finish(agent))
+        self._running[agent] = (action, timer)
+
+    def _finish(self, agent: str) -> None:
+        action, timer = self._running.pop(agent)
+        self.destroy_timer(timer)
+        if self._wanted.get(agent) == action:
+            scope, name = split_scoped_name(action)
+            self._arcs_pub.publish(String(data=json.dumps(
+                {'name': name, 'graph': scope, 'agent': agent})))
+            self.get_logger().info(f'{agent}: done {action}')
+        else:
+            # The plan moved on while we worked (someone else acted): drop it, as a real
+            # executor would abort, and take up what is wanted now.
+            self.get_logger().info(f'{agent}: {action} is no longer wanted; dropped')
+            wanted = self._wanted.get(agent)
+            if wanted:
+                self._start(agent, wanted)
+
+    def _on_feasible(self, msg: String) -> None:
+        try:
+            doc = json.loads(msg.data)
+        except ValueError:
+            self.get_logger().error('feasible: not JSON; is this the planner?')
+            return
+        if doc.get('solved'):
+            self.get_logger().info('the graph is solved')
+            if self.exit_when_solved:
+                self.done = True
+        if not self._confirm_states:
+            return
+        offered = {(item['graph'], item['name']) for item in doc.get('feasible', [])
+                   if item.get('kind') == 'node'}
+        self._confirmed &= offered
+        for graph, name in sorted(offered - self._confirmed):
+            self._confirmed.add((graph, name))
+            self._nodes_pub.publish(String(data=json.dumps({'name': name, 'graph': graph})))
+            self.get_logger().info(f'perception: {graph}:{name} confirmed')
+
+
+def parse_arguments(argv: list[str]) -> argparse.Namespace:
+    """The executor's command line (ROS arguments already removed)."""
+    parser = argparse.ArgumentParser(prog='example_executor', description=__doc__.split(
+        '\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--agent', action='append', metavar='NAME',
+                        help='agent to execute for (repeat for several); default: robot')
+    parser.add_argument('--delay', type=float, default=0.5, metavar='SECONDS',
+                        help='how long executing one hyper-arc takes (default 0.5)')
+    parser.add_argument('--planner', default='/andor_planner', metavar='NAMESPACE',
+                        help='the planner node\'s name (default /andor_planner)')
+    parser.add_argument('--confirm-states', action=argparse.BooleanOptionalAction,
+                        default=True, help='also confirm every offered node, like a '
+                        'perception node (default on)')
+    parser.add_argument('--exit-when-solved', action='store_true',
+                        help='exit once the planner says the graph is solved')
+    args = parser.parse_args(argv)
+    if args.delay < 0:
+        parser.error('--delay must be >= 0')
+    args.agent = args.agent or ['robot']
+    return args
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    """Run the example executor until the graph is solved (with --exit-when-solved) or
+    SIGINT/SIGTERM."""
+    argv = sys.argv if argv is None else argv
+    args = parse_arguments(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = ExampleExecutor(args.agent, args.delay, args.planner, args.confirm_states,
+                           args.exit_when_solved)
+    try:
+        while rclpy.ok() and not node.done:
+            rclpy.spin_once(node, timeout_sec=0.5)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

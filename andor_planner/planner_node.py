@@ -1,0 +1,520 @@
+"""The ROS 2 face of the planner: topics and services in, core calls, JSON documents out.
+
+This module only translates. Every report goes to `Session.submit`, every payload comes from
+`andor_planner.documents`; nothing here knows how the planner decides.
+
+Run it as ``ros2 run andor_planner planner_node``, ``planner_node`` (console script) or
+``python -m andor_planner.planner_node``; see ``docs/ros_interface.md``.
+"""
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+import os
+import sys
+import threading
+import traceback
+from typing import Iterator, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+import rclpy.logging
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Header, String
+from std_srvs.srv import Trigger
+
+from .agents import AgentConfig, AgentsFileError, agent_config_from_dict, load_agents_file
+from .documents import (assignments_document, dumps, event_document, feasible_document,
+                        plan_document, scoped_name)
+from .graph import check_graph, TaskGraph
+from .planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Outcome
+from .session import Session
+from .share import find_share_directory, ShareNotFoundError
+
+try:
+    from .dot import to_dot
+except ImportError:  # dot.py is written in parallel; until it exists there is no DOT output
+    to_dot = None
+
+NODE_NAME = 'andor_planner'
+#: Keep-last depth of the report inputs: ten seconds of reports at 1000/s fit, so a burst
+#: while the node is busy (a graph switch, a slow journal disk) loses nothing.
+REPORT_QUEUE_DEPTH = 10000
+EVENTS_QUEUE_DEPTH = 100
+
+#: Reliable, keep-last 1, transient_local: a subscriber that joins late gets the last state.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPORT_QUEUE_DEPTH,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+DEFAULT_HUMAN_SUFFIX = '_human'
+DEFAULT_HUMAN_AGENT = 'human'
+DEFAULT_ROBOT_AGENT = 'robot'
+
+
+class PlannerConfigError(Exception):
+    """The node's parameters or files cannot be used; `lines` says why, one problem each."""
+
+    def __init__(self, lines: list[str]):
+        self.lines = list(lines)
+        super().__init__('\n'.join(self.lines))
+
+
+@dataclass(frozen=True, slots=True)
+class LoadedGraph:
+    """A graph file that loaded without errors, and how its path was found."""
+
+    graph: TaskGraph
+    path: str
+    origin: str
+
+
+def load_task_graph(graph_file: str) -> LoadedGraph:
+    """Load ``graph_file`` ('' = the shipped example) or raise PlannerConfigError listing
+    every problem as ``file:line:column: error: message``."""
+    if graph_file:
+        path, origin = os.path.expanduser(graph_file), 'graph_file parameter'
+    else:
+        try:
+            share = find_share_directory()
+        except ShareNotFoundError as err:
+            raise PlannerConfigError([str(err)]) from None
+        path, origin = share.default_graph, f'the shipped default, found via {share.found_by}'
+    graph, problems = check_graph(path)
+    if graph is None:
+        errors = [str(p) for p in problems if p.is_error]
+        raise PlannerConfigError(errors or [f'{path}: error: the graph could not be loaded'])
+    return LoadedGraph(graph, path, origin)
+
+
+def load_agent_config(agents_file: str, human_suffix: str, human_agent: str,
+                      robot_agent: str) -> AgentConfig:
+    """The agents of the run. A parameter left at its default defers to the agents file; one
+    set to anything else overrides it."""
+    overrides = {
+        'human_suffix': None if human_suffix == DEFAULT_HUMAN_SUFFIX else human_suffix,
+        'human': None if human_agent == DEFAULT_HUMAN_AGENT else human_agent,
+        'default': None if robot_agent == DEFAULT_ROBOT_AGENT else robot_agent,
+    }
+    try:
+        if agents_file:
+            return load_agents_file(os.path.expanduser(agents_file), **overrides)
+        return agent_config_from_dict({}, 'parameters', human_suffix=human_suffix,
+                                      human=human_agent, default=robot_agent)
+    except AgentsFileError as err:
+        raise PlannerConfigError([str(err)]) from None
+
+
+def _descriptor(description: str, *, read_only: bool = False,
+                float_range: Optional[tuple[float, float]] = None) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if float_range is not None:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float_range[0], to_value=float_range[1], step=0.0)]
+    return descriptor
+
+
+#: name -> (default, descriptor). Semantics-changing options are read-only: changing them
+#: would have to throw the run's progress (and its journal) away; restart the node instead.
+PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
+    'graph_file': ('', _descriptor(
+        'Top-level AND/OR graph file. Empty: the shipped two-leg table assembly. Setting it at '
+        'run time loads and checks the new graph first, then starts over on it; a graph with '
+        'errors is refused with the problems and the old graph stays.')),
+    'agents_file': ('', _descriptor(
+        'YAML file assigning hyper-arcs to agents (keys agents, default, human, human_suffix, '
+        'assign). Empty: the human_suffix convention.', read_only=True)),
+    'human_suffix': (DEFAULT_HUMAN_SUFFIX, _descriptor(
+        'Hyper-arcs whose name ends in this are the human agent\'s. Left at the default, an '
+        'agents file may set it.', read_only=True)),
+    'human_agent': (DEFAULT_HUMAN_AGENT, _descriptor(
+        'Name of the human agent (a topic name token). Left at the default, an agents file '
+        'may set it.', read_only=True)),
+    'robot_agent': (DEFAULT_ROBOT_AGENT, _descriptor(
+        'Name of the agent of every hyper-arc nothing else assigns (a topic name token). Left '
+        'at the default, an agents file may set it.', read_only=True)),
+    'auto_solve_parents': (False, _descriptor(
+        'Solve the parent of a solved hyper-arc at once, instead of waiting for perception '
+        'to confirm it on solved_nodes.', read_only=True)),
+    'lower_leaves': ('auto', _descriptor(
+        'Leaves of a lower graph when it becomes active. One of: auto (solved at once: they '
+        'stand for the upper arc\'s children), report (the reference\'s behaviour: the client '
+        'reports them again).', read_only=True)),
+    'journal_file': ('', _descriptor(
+        'Append-only journal of accepted reports, replayed at start-up so a restarted node '
+        'resumes. Empty: no journal.', read_only=True)),
+    'publish_dot': (True, _descriptor(
+        'Publish the Graphviz DOT of the current state on ~/graph_dot.')),
+    'diagnostics_period': (1.0, _descriptor(
+        'Seconds between two messages on /diagnostics.', float_range=(0.1, 60.0))),
+}
+
+
+class PlannerNode(Node):
+    """The AND/OR graph task planner as a ROS 2 node (named ``andor_planner``).
+
+    Parameters (see `PARAMETERS` for the descriptions):
+        graph_file (string, '' = shipped example; settable at run time), agents_file,
+        human_suffix, human_agent, robot_agent, auto_solve_parents, lower_leaves ('auto' or
+        'report'), journal_file (all read-only), publish_dot (bool), diagnostics_period
+        (double, 0.1 to 60 s).
+
+    Subscriptions (std_msgs/String; reliable, volatile, keep-last REPORT_QUEUE_DEPTH):
+        ~/solved_nodes, ~/solved_hyperarcs: a bare name, {"name", "graph", "agent"} or a list.
+
+    Publishers:
+        ~/feasible, ~/assignments (JSON), ~/<agent>/next_action (``scope:arc`` or ''),
+        ~/graph_dot (DOT text): std_msgs/String, latched (reliable, transient_local, depth
+        1), published when the planner's state changed.
+        ~/events (std_msgs/String JSON, reliable, volatile, depth 100): every report, undo
+        and reset, accepted or rejected, with the reason.
+        /diagnostics (diagnostic_msgs/DiagnosticArray), every diagnostics_period seconds.
+
+    Services (std_srvs/Trigger, JSON in ``message``):
+        ~/get_plan (plan document), ~/undo, ~/reset (event document).
+    """
+
+    def __init__(self, **kwargs):
+        """Declare parameters, load the graph and create the endpoints.
+
+        Raises PlannerConfigError (and leaves nothing behind) when a parameter or file
+        cannot be used. Keyword arguments go to `rclpy.node.Node` (context,
+        parameter_overrides, ...).
+        """
+        super().__init__(NODE_NAME, **kwargs)
+        # Guards the session: callbacks of a multi-threaded executor and direct
+        # set_parameters() calls from other threads must see one report at a time.
+        self._lock = threading.Lock()
+        self._rejected_count = 0
+        self._published_revision: Optional[int] = None
+        try:
+            self._agents, self._loaded = self._configure()
+            self._session = self._open_session(self._loaded)
+        except BaseException:
+            self.destroy_node()
+            raise
+        self._staged: Optional[tuple[str, LoadedGraph]] = None
+        self._create_endpoints()
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._log_start()
+        self._publish_state(force=True)
+
+    # ------------------------------------------------------------------------------------
+    # set-up
+    def _configure(self) -> tuple[AgentConfig, LoadedGraph]:
+        """Declare the parameters and load what they name; raise PlannerConfigError with
+        every problem found, not just the first."""
+        problems: list[str] = []
+        for name, (default, descriptor) in PARAMETERS.items():
+            try:
+                self.declare_parameter(name, default, descriptor)
+            except ParameterException as err:
+                problems.append(f'parameter {name}: {err}')
+                self.declare_parameter(name, default, descriptor, ignore_override=True)
+        lower_leaves = self._param('lower_leaves')
+        if lower_leaves not in LOWER_LEAVES_MODES:
+            problems.append(f'parameter lower_leaves: {lower_leaves!r} is not one of '
+                            + ', '.join(LOWER_LEAVES_MODES))
+        agents = loaded = None
+        try:
+            agents = load_agent_config(
+                self._param('agents_file'), self._param('human_suffix'),
+                self._param('human_agent'), self._param('robot_agent'))
+        except PlannerConfigError as err:
+            problems += err.lines
+        try:
+            loaded = load_task_graph(self._param('graph_file'))
+        except PlannerConfigError as err:
+            problems += err.lines
+        if problems:
+            raise PlannerConfigError(problems)
+        return agents, loaded
+
+    def _param(self, name: str):
+        return self.get_parameter(name).value
+
+    def _open_session(self, loaded: LoadedGraph) -> Session:
+        for warning in loaded.graph.warnings:
+            self.get_logger().warning(str(warning))
+        for key in self._agents.unknown_assignments(loaded.graph):
+            self.get_logger().warning(f'agents: "{key}" assigns no hyper-arc of this graph')
+        session = Session(loaded.graph, self._agents,
+                          auto_solve_parents=self._param('auto_solve_parents'),
+                          lower_leaves=self._param('lower_leaves'),
+                          journal_file=self._param('journal_file') or None,
+                          log=self.get_logger().warning)
+        if session.replayed:
+            self.get_logger().info(f'resumed from the journal: {session.replayed} entries '
+                                   'replayed')
+        return session
+
+    def _latched_publisher(self, topic: str) -> Publisher:
+        return self.create_publisher(String, topic, LATCHED_QOS)
+
+    def _create_endpoints(self) -> None:
+        self._feasible_pub = self._latched_publisher('~/feasible')
+        self._assignments_pub = self._latched_publisher('~/assignments')
+        self._dot_pub = self._latched_publisher('~/graph_dot')
+        self._next_action_pubs = {agent: self._latched_publisher(f'~/{agent}/next_action')
+                                  for agent in self._agents.agents}
+        self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
+        self._events_pub = self.create_publisher(String, '~/events', EVENTS_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(String, '~/solved_nodes',
+                                 lambda msg: self._on_report(NODE, 'solved_nodes', msg),
+                                 REPORT_QOS)
+        self.create_subscription(String, '~/solved_hyperarcs',
+                                 lambda msg: self._on_report(HYPERARC, 'solved_hyperarcs',
+                                                             msg),
+                                 REPORT_QOS)
+        self.create_service(Trigger, '~/get_plan', self._on_get_plan)
+        self.create_service(Trigger, '~/undo', self._on_undo)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self._diagnostics_timer = self.create_timer(self._param('diagnostics_period'),
+                                                    self._publish_diagnostics)
+
+    def _log_start(self) -> None:
+        log = self.get_logger()
+        g = self._loaded.graph
+        log.info(f'graph {self._loaded.path} ({self._loaded.origin})')
+        log.info(f'loaded {g.top.scope}: {len(g.instances)} graph instance(s), '
+                 f'{len(g.nodes)} nodes, {len(g.arcs)} hyper-arcs, depth {g.depth}; agents '
+                 + ', '.join(self._agents.agents))
+        planner = self._session.planner
+        offered = ', '.join(f'{item.kind} {scoped_name(item)} (cost {cost})'
+                            for item, cost in planner.feasible()) or 'nothing'
+        state = 'solved' if planner.solved else (
+            f'dead end: {planner.dead_end_reason()}' if planner.dead_end
+            else f'remaining cost {planner.remaining_cost}')
+        log.info(f'offered first: {offered}; {state}')
+
+    # ------------------------------------------------------------------------------------
+    # state out
+    def _publish_state(self, force: bool = False) -> None:
+        """Republish the latched state if the planner changed since the last time."""
+        planner = self._session.planner
+        if not force and planner.revision == self._published_revision:
+            return
+        self._published_revision = planner.revision
+        self._feasible_pub.publish(String(data=dumps(feasible_document(planner))))
+        assignments = planner.assignments()
+        self._assignments_pub.publish(
+            String(data=dumps(assignments_document(planner, assignments))))
+        for agent, publisher in self._next_action_pubs.items():
+            arc = assignments.get(agent)
+            action = '' if arc is None else scoped_name(planner.arc_item(arc))
+            if force or action != self._next_action[agent]:
+                self._next_action[agent] = action
+                publisher.publish(String(data=action))
+        self._publish_dot()
+
+    def _publish_dot(self) -> None:
+        if to_dot is not None and self._param('publish_dot'):
+            self._dot_pub.publish(String(data=to_dot(self._session.planner)))
+
+    def _publish_events(self, outcomes: list[Outcome], source: str) -> None:
+        revision = self._session.planner.revision
+        for outcome in outcomes:
+            if not outcome.accepted:
+                self._rejected_count += 1
+                self.get_logger().info(f'{source}: rejected {outcome.name!r}: '
+                                       f'{outcome.reason}')
+            self._events_pub.publish(
+                String(data=dumps(event_document(outcome, revision, source))))
+
+    def diagnostic_status(self) -> DiagnosticStatus:
+        """The planner's health as one diagnostic status."""
+        session = self._session
+        planner = session.planner
+        if session.journal_error:
+            level = DiagnosticStatus.ERROR
+            message = f'journal cannot be written: {session.journal_error}'
+        elif planner.dead_end:
+            level, message = DiagnosticStatus.WARN, f'dead end: {planner.dead_end_reason()}'
+        elif planner.solved:
+            level, message = DiagnosticStatus.OK, 'solved'
+        else:
+            level = DiagnosticStatus.OK
+            message = f'running: {planner.accepted_count} report(s) accepted'
+        values = {
+            'graph_loaded': 'true',
+            'graph_file': self._loaded.path,
+            'graph': planner.graph.top.scope,
+            'revision': planner.revision,
+            'solved': planner.solved,
+            'dead_end': planner.dead_end,
+            'dead_end_reason': planner.dead_end_reason() or '',
+            'remaining_cost': planner.remaining_cost,
+            'accepted_reports': planner.accepted_count,
+            'rejected_reports': self._rejected_count,
+            'journal_file': session.journal_file or '',
+            'journal_error': session.journal_error or '',
+        }
+        return DiagnosticStatus(
+            level=level, name=f'{self.get_name()}: task planner',
+            hardware_id=planner.graph.top.scope, message=message,
+            values=[KeyValue(key=k, value=_diagnostic_value(v)) for k, v in values.items()])
+
+    def _publish_diagnostics(self) -> None:
+        with self._guarded('diagnostics'), self._lock:
+            self._diagnostics_pub.publish(DiagnosticArray(
+                header=Header(stamp=self.get_clock().now().to_msg()),
+                status=[self.diagnostic_status()]))
+
+    # ------------------------------------------------------------------------------------
+    # reports and services in
+    @contextlib.contextmanager
+    def _guarded(self, what: str) -> Iterator[None]:
+        """Log and swallow anything a callback raises: no client can take the node down."""
+        try:
+            yield
+        except Exception as err:  # noqa: B902 - a bug must cost one request, not the node
+            self.get_logger().error(f'{what}: internal error {type(err).__name__}: {err}\n'
+                                    + traceback.format_exc())
+
+    def _on_report(self, kind: str, source: str, msg: String) -> None:
+        with self._lock:
+            try:
+                outcomes = self._session.submit(kind, msg.data)
+                self._publish_state()
+            except Exception as err:  # noqa: B902 - a bug must cost one report, not the node
+                self.get_logger().error(f'report on {source}: internal error '
+                                        f'{type(err).__name__}: {err}\n'
+                                        + traceback.format_exc())
+                text = msg.data if len(msg.data) <= 60 else msg.data[:57] + '...'
+                outcomes = [Outcome(False, kind, text, None,
+                                    'internal error in the planner node; see its log')]
+            with self._guarded(f'events of a report on {source}'):
+                self._publish_events(outcomes, source)
+
+    def _on_get_plan(self, request: Trigger.Request,
+                     response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = False, 'internal error; see the node log'
+        with self._guarded('get_plan'), self._lock:
+            response.message = dumps(plan_document(self._session.planner))
+            response.success = True
+        return response
+
+    def _on_undo(self, request: Trigger.Request,
+                 response: Trigger.Response) -> Trigger.Response:
+        return self._change_service('undo', self._session.undo, response)
+
+    def _on_reset(self, request: Trigger.Request,
+                  response: Trigger.Response) -> Trigger.Response:
+        return self._change_service('reset', self._session.reset, response)
+
+    def _change_service(self, name: str, change, response: Trigger.Response
+                        ) -> Trigger.Response:
+        response.success, response.message = False, 'internal error; see the node log'
+        with self._guarded(name), self._lock:
+            outcome = change()
+            # A reset starts the planner's revision over, so it may not look like a change.
+            self._publish_state(force=name == 'reset' and outcome.accepted)
+            self._publish_events([outcome], name)
+            response.success = outcome.accepted
+            response.message = dumps(event_document(outcome, self._session.planner.revision,
+                                                    name))
+        return response
+
+    # ------------------------------------------------------------------------------------
+    # parameters at run time
+    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Refuse a change before it is applied; a new graph_file is loaded here (it has no
+        side effects) and kept for `_apply_parameters`."""
+        staged = None
+        for parameter in parameters:
+            if parameter.name == 'lower_leaves' and parameter.value not in LOWER_LEAVES_MODES:
+                return SetParametersResult(successful=False, reason='lower_leaves must be '
+                                           'one of ' + ', '.join(LOWER_LEAVES_MODES))
+            if parameter.name == 'graph_file':
+                if parameter.type_ != Parameter.Type.STRING:
+                    return SetParametersResult(successful=False,
+                                               reason='graph_file must be a string')
+                try:
+                    staged = (parameter.value, load_task_graph(parameter.value))
+                except PlannerConfigError as err:
+                    reason = (f'graph_file {parameter.value!r} not loaded, keeping '
+                              f'{self._loaded.path}:\n{err}')
+                    self.get_logger().error(reason)
+                    return SetParametersResult(successful=False, reason=reason)
+                except Exception as err:  # noqa: B902 - a bug must not take the node down
+                    self.get_logger().error(traceback.format_exc())
+                    return SetParametersResult(successful=False,
+                                               reason=f'internal error: {err}')
+        self._staged = staged
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        names = {p.name: p for p in parameters}
+        with self._guarded('parameter change'), self._lock:
+            if 'graph_file' in names and self._staged is not None \
+                    and self._staged[0] == names['graph_file'].value:
+                self._switch_graph(self._staged[1])
+            elif 'publish_dot' in names:
+                self._publish_dot()
+            if 'diagnostics_period' in names:
+                self.destroy_timer(self._diagnostics_timer)
+                self._diagnostics_timer = self.create_timer(
+                    names['diagnostics_period'].value, self._publish_diagnostics)
+        self._staged = None
+
+    def _switch_graph(self, loaded: LoadedGraph) -> None:
+        # The old session lets go of the journal first, so the new one can judge it.
+        self._session.close()
+        self._loaded = loaded
+        self._session = self._open_session(loaded)
+        self.get_logger().info('switched graph')
+        self._log_start()
+        self._publish_state(force=True)
+
+    def destroy_node(self) -> None:
+        """Close the journal, then the node."""
+        session = getattr(self, '_session', None)
+        if session is not None:
+            session.close()
+        super().destroy_node()
+
+
+def _diagnostic_value(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return '' if value is None else str(value)
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Run the planner node until SIGINT/SIGTERM; exit 1 on a configuration error."""
+    rclpy.init(args=args)
+    try:
+        node = PlannerNode()
+    except PlannerConfigError as err:
+        logger = rclpy.logging.get_logger(NODE_NAME)
+        for line in err.lines:
+            logger.error(line)
+        logger.fatal('not started: fix the problems above')
+        rclpy.try_shutdown()
+        return 1
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

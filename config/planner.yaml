@@ -1,0 +1,25 @@
+# Defaults of the andor_planner node, in ROS 2 params-file form:
+#   ros2 run andor_planner planner_node --ros-args --params-file config/planner.yaml
+# Copy this file and change what you need. Paths are relative to the working directory.
+andor_planner:
+  ros__parameters:
+    # Top-level AND/OR graph file; empty: the shipped two-leg table assembly.
+    # Settable at run time (the new graph is checked first; a broken one is refused).
+    graph_file: ""
+    # YAML file assigning hyper-arcs to agents; empty: the human_suffix convention.
+    agents_file: ""
+    # Hyper-arcs whose name ends in this belong to human_agent; all others to robot_agent.
+    human_suffix: "_human"
+    human_agent: "human"
+    robot_agent: "robot"
+    # true: the parent of a solved hyper-arc is solved at once (no perception confirmation).
+    auto_solve_parents: false
+    # Leaves of a lower graph on activation: "auto" (solved at once) or "report" (the
+    # reference's behaviour: the client reports them again).
+    lower_leaves: "auto"
+    # Journal of accepted reports, replayed on start-up; empty: none.
+    journal_file: ""
+    # Publish the Graphviz DOT of the state on ~/graph_dot.
+    publish_dot: true
+    # Seconds between two /diagnostics messages (0.1 to 60).
+    diagnostics_period: 1.0
