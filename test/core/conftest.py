@@ -38,5 +38,13 @@ def snapshot(planner: Planner) -> tuple:
             planner.dead_end_reason(), [(s.kind, s.scope, s.name, s.cost) for s in
                                         planner.plan()],
             planner.assignments(), planner.accepted_count, list(planner.status),
-            list(planner.below), list(planner.above), list(planner.arc_below),
-            list(planner.through))
+            all_costs(planner))
+
+
+def all_costs(planner: Planner) -> tuple[list, list, list, list]:
+    """Every cost the planner keeps, through its public queries: the cost to finish each
+    node and arc from below, and the cost of the best solution through each."""
+    g = planner.graph
+    return (list(planner.below), list(planner.arc_below),
+            [planner.node_cost(n.id) for n in g.nodes],
+            [planner.arc_cost(a.id) for a in g.arcs])
