@@ -147,6 +147,27 @@ class _Parser:
         rest = self.line_rest(index)
         return rest is not None and len(rest) == 2 and parse_cost(rest[1].text) is not None
 
+    def skip_broken_arc_header(self, start: int, rest: Optional[list[Token]],
+                               why: str) -> None:
+        """Report one unreadable arc header and go on at the next line shaped like one.
+
+        Where no line looks like a 5-field header, lines with as many words as the broken
+        one are taken as the next headers, so a file in some other format gets one error
+        per arc rather than a cascade of nonsense.
+        """
+        head = self.tokens[start]
+        shown = ' '.join(t.text for t in (rest or self.tokens[start:start + 5]))
+        self.error(head, f'expected a hyper-arc header "ARC_NAME NUM_CHILDREN PARENT COST '
+                         f'LOWER" here, found {shown!r}: {why}')
+        width = len(rest) if rest else 0
+        index = start + 1
+        while index < len(self.tokens):
+            line = self.line_rest(index)
+            if line is not None and (self.looks_like_arc_header(index) or len(line) == width):
+                break
+            index += 1
+        self.pos = index
+
     def cost_of(self, token: Token, what: str) -> Cost:
         value = parse_cost(token.text)
         if value is not None:
@@ -228,8 +249,15 @@ class _Parser:
             legacy = (rest is not None and len(rest) == 4 and bool(_INT.match(rest[1].text))
                       and parse_cost(rest[3].text) is not None
                       and start + 4 < len(self.tokens)
-                      and self.tokens[start + 4].text in node_names)
+                      and (bool(legacy_lines) or self.tokens[start + 4].text in node_names))
             fields = 4 if legacy else 5
+            if start + 1 < len(self.tokens) and not _INT.match(self.tokens[start + 1].text):
+                self.skip_broken_arc_header(start, rest, 'the second word must be the number '
+                                                         'of children')
+                continue
+            if rest is not None and len(rest) < 4 and start + len(rest) < len(self.tokens):
+                self.skip_broken_arc_header(start, rest, f'it has {len(rest)} of the 5 fields')
+                continue
             if len(self.tokens) - start < fields:
                 head = self.tokens[start]
                 self.error(head, f'the file ends inside a hyper-arc header starting with '
