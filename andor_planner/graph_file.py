@@ -27,6 +27,13 @@ MAX_FILE_BYTES = 16 * 1024 * 1024
 _INT = re.compile(r'[0-9]+\Z')
 _DECIMAL = re.compile(r'([0-9]+\.[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\Z|[0-9]+[eE][+-]?[0-9]+\Z')
 _NEGATIVE = re.compile(r'-([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\Z')
+_EXPONENT = re.compile(r'[eE]([+-]?[0-9]+)\Z')
+
+#: Longest number (cost or count) a file may hold, and the largest decimal exponent. Beyond
+#: them a number is out of range: Python refuses to convert ints of more than 4300 digits,
+#: and expanding a cost such as 1e999999999 exactly would take hours.
+MAX_NUMBER_LENGTH = 30
+MAX_EXPONENT = 30
 
 
 class Token(NamedTuple):
@@ -77,12 +84,36 @@ class GraphDescription:
 
 def parse_cost(text: str) -> Optional[Cost]:
     """Return the exact value of a cost token (int, or Fraction for decimals), else None."""
+    if len(text) > MAX_NUMBER_LENGTH:
+        return None
     if _INT.match(text):
         return int(text)
     if _DECIMAL.match(text):
+        exponent = _EXPONENT.search(text)
+        if exponent and abs(int(exponent.group(1))) > MAX_EXPONENT:
+            return None
         value = Fraction(text)
         return int(value) if value.denominator == 1 else value
     return None
+
+
+def parse_count(text: str) -> Optional[int]:
+    """Return a count token's value (a positive integer in range), else None."""
+    if _INT.match(text) and len(text) <= MAX_NUMBER_LENGTH:
+        value = int(text)
+        return value if value > 0 else None
+    return None
+
+
+def _count_expected(text: str) -> str:
+    if _INT.match(text) and len(text) > MAX_NUMBER_LENGTH:
+        return f'expected a positive integer of at most {MAX_NUMBER_LENGTH} digits'
+    return 'expected a positive integer'
+
+
+def _shown(text: str) -> str:
+    """A token for a message: quoted, and cut short when it is very long."""
+    return repr(text if len(text) <= 40 else text[:37] + '...')
 
 
 def tokenize(text: str) -> tuple[list[Token], dict[int, list[int]]]:
@@ -172,10 +203,15 @@ class _Parser:
         value = parse_cost(token.text)
         if value is not None:
             return value
+        shown = _shown(token.text)
         if _NEGATIVE.match(token.text):
-            self.error(token, f'{what} has a negative cost {token.text!r}; costs must be >= 0')
+            self.error(token, f'{what} has a negative cost {shown}; costs must be >= 0')
+        elif _INT.match(token.text) or _DECIMAL.match(token.text):
+            self.error(token, f'{what} has cost {shown}, which is out of range; a cost has at '
+                              f'most {MAX_NUMBER_LENGTH} characters and an exponent of at '
+                              f'most {MAX_EXPONENT}')
         else:
-            self.error(token, f'{what} has cost {token.text!r}, which is not a number; '
+            self.error(token, f'{what} has cost {shown}, which is not a number; '
                               'write an integer or a decimal such as 2 or 0.5')
         return 0
 
@@ -190,12 +226,10 @@ class _Parser:
                                        '"GRAPH_NAME NUM_NODES ROOT_NAME"')
             return None
         name_tok, count_tok, root_tok = self.take(), self.take(), self.take()
-        declared: Optional[int] = None
-        if _INT.match(count_tok.text) and int(count_tok.text) > 0:
-            declared = int(count_tok.text)
-        else:
-            self.error(count_tok, f'the header gives {count_tok.text!r} as the number of '
-                                  'nodes; expected a positive integer (header: '
+        declared = parse_count(count_tok.text)
+        if declared is None:
+            self.error(count_tok, f'the header gives {_shown(count_tok.text)} as the number '
+                                  f'of nodes; {_count_expected(count_tok.text)} (header: '
                                   '"GRAPH_NAME NUM_NODES ROOT_NAME")')
         nodes = self.parse_nodes(declared, count_tok)
         arcs = self.parse_arcs(nodes)
@@ -271,12 +305,10 @@ class _Parser:
                 legacy_lines.append(name.line)
             what = f'hyper-arc {name.text!r}'
             cost = self.cost_of(cost_tok, what)
-            declared: Optional[int] = None
-            if _INT.match(count_tok.text) and int(count_tok.text) > 0:
-                declared = int(count_tok.text)
-            else:
-                self.error(count_tok, f'{what} gives {count_tok.text!r} as its number of '
-                                      'children; expected a positive integer')
+            declared = parse_count(count_tok.text)
+            if declared is None:
+                self.error(count_tok, f'{what} gives {_shown(count_tok.text)} as its number '
+                                      f'of children; {_count_expected(count_tok.text)}')
             children: list[Token] = []
             while declared is None or len(children) < declared:
                 if self.at_end():
