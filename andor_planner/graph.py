@@ -333,6 +333,9 @@ def _display(path: str) -> str:
 
 
 def _fmt(cost: Cost) -> str:
+    """A cost as the file would write it: sums of decimals can be whole (0.5 + 1.5 is 2)."""
+    if not isinstance(cost, int) and cost.denominator == 1:
+        cost = int(cost)
     return str(cost if isinstance(cost, int) else float(cost))
 
 
