@@ -94,7 +94,7 @@ def main() -> None:
         for legs in HIERARCHICAL:
             top = write_table(os.path.join(tmp, f'hier{legs}'), legs, hierarchical=True)
             run_case(f'hierarchical table, {legs} legs', top)
-            run_case(f'  same, lower_leaves=report', top, 'report')
+            run_case('  same, lower_leaves=report', top, 'report')
     if len(sys.argv) > 1:
         ref = sys.argv[1]
         cases = [
