@@ -173,13 +173,16 @@ class Planner:
         self.regret: list[Number] = [INF] * n_nodes
         self.arc_below: list[Number] = [INF] * n_arcs
         self.arc_regret: list[Number] = [INF] * n_arcs
-        self._counters = [0, 0]   # accepted reports, revision
+        # Accepted reports since the start, and the revision, which never goes back (clients
+        # compare it to see whether anything changed, across resets too).
+        self._counters = [0, getattr(self, '_counters', (0, 0))[1]]
         self.history: list[_Accepted] = []
         self._log: list = []
         self._effects: list[str] = []
         self._dirty_nodes: set[int] = set()
         self._dirty_arcs: set[int] = set()
         self._active = {}
+        self._plan_cache: tuple[int, list[PlanStep]] = (-1, [])
         self._activate(0)
         self._log = []
         self._effects = []
@@ -317,7 +320,13 @@ class Planner:
         return f'{label}, which can no longer be produced ({"; ".join(reasons)}{more})'
 
     def plan(self) -> list[PlanStep]:
-        """The least-cost remaining solution, children before parents."""
+        """The least-cost remaining solution, children before parents (a fresh list; the
+        computation is cached until the state changes)."""
+        if self._plan_cache[0] != self.revision:
+            self._plan_cache = (self.revision, self._compute_plan())
+        return list(self._plan_cache[1])
+
+    def _compute_plan(self) -> list[PlanStep]:
         g = self.graph
         if self.solved or self.dead_end:
             return []
