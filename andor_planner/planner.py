@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import heapq
-from typing import Iterable, Optional, Union
+from typing import Iterable, NamedTuple, Optional, Union
 
 from .agents import AgentConfig
 from .graph import TaskGraph
@@ -60,8 +60,9 @@ class Outcome:
     effects: tuple[str, ...] = ()
 
 
-@dataclass(frozen=True, slots=True)
-class PlanStep:
+class PlanStep(NamedTuple):
+    """One step of the plan: an item to report, with its own cost and agent."""
+
     kind: str
     id: int
     scope: str
@@ -353,18 +354,20 @@ class Planner:
                 stack.append((n, best))
                 stack.extend((i, None) for i in reversed(self._inputs[best]))
             else:
-                if g.arcs[chosen].lower is None:
-                    steps.append(PlanStep(HYPERARC, chosen, g.scope_of_arc(chosen),
-                                          g.arcs[chosen].name, self._abase[chosen],
-                                          self.arc_agent[chosen], self.arc_offered(chosen)))
+                if not self._refined[chosen]:
+                    item = self._arc_items[chosen]
+                    steps.append(PlanStep(HYPERARC, chosen, item.scope, item.name,
+                                          self._abase[chosen], self.arc_agent[chosen],
+                                          self.arc_offered(chosen)))
                 if not self.auto_solve_parents:
                     steps.append(self._node_step(n))
         return steps
 
     def _node_step(self, n: int) -> PlanStep:
-        g = self.graph
-        return PlanStep(NODE, n, g.scope_of_node(n), g.nodes[n].name, self._ncost[n], None,
-                        self.node_offered(n))
+        item = self._node_items[n]
+        return PlanStep(NODE, n, item.scope, item.name, self._ncost[n], None,
+                        self.status[n] == FEASIBLE and self.instance_active(
+                            self._node_instance[n]))
 
     def assignments(self) -> dict[str, Optional[int]]:
         """For each agent the least-cost feasible arc it can do, no two agents given arcs
