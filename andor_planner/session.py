@@ -6,6 +6,7 @@ the call returns, and a new session on the same journal resumes where the last o
 """
 from __future__ import annotations
 
+import json
 import os
 from typing import Callable, Optional, Union
 
@@ -147,8 +148,14 @@ def replay(planner: Planner, entries, log: Callable[[str], None]) -> int:
     for number, entry in enumerate(entries, start=2):
         op = entry.get('op')
         if op == 'report' and entry.get('kind') in (NODE, HYPERARC):
-            outcome = planner.report(entry['kind'], str(entry.get('name')),
-                                     entry.get('graph'), entry.get('agent'))
+            name, scope, agent = (entry.get(key) for key in ('name', 'graph', 'agent'))
+            # A hand-edited line can hold anything JSON can; the planner takes strings.
+            if not isinstance(name, str) or not all(
+                    value is None or isinstance(value, str) for value in (scope, agent)):
+                log(f'journal line {number}: {_excerpt(json.dumps(entry))} has a name, graph '
+                    'or agent that is not a string; skipped')
+                continue
+            outcome = planner.report(entry['kind'], name, scope, agent)
             if not outcome.accepted:
                 log(f'journal line {number}: {entry.get("kind")} {entry.get("name")} was '
                     f'not accepted on replay ({outcome.reason}); skipped')
