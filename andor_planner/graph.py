@@ -145,53 +145,68 @@ class _Loader:
                 todo.append(found)
 
     def check_includes(self) -> dict[str, int]:
-        """Find self-inclusion and count instances per file (0 where unusable)."""
+        """Find self-inclusion and count instances per file (0 where unusable).
+
+        Iterative (an explicit stack, not recursion): hierarchies may be deeper than
+        Python's recursion limit.
+        """
         count: dict[str, int] = {}
         self.items: dict[str, int] = {}
-        on_stack: list[tuple[str, str]] = []  # (file, arc that includes the next)
         reported: set[frozenset] = set()
+        # One frame per file on the include chain: [file, its arcs, instances, items,
+        # the lower file being visited, the arc that names it].
+        frames: list[list] = []
+        on_chain: dict[str, int] = {}   # file -> its frame's index
 
-        def visit(path: str) -> int:
+        def enter(path: str) -> None:
             if path in count:
-                return count[path]
+                return
             desc = self.descs.get(path)
             if desc is None:
                 count[path] = 0
                 self.items[path] = 0
-                return 0
-            stack_files = [f for f, _ in on_stack]
-            total = 1
-            items = len(desc.nodes) + len(desc.arcs)
-            for arc in desc.arcs:
-                lower = self.lower_of.get((path, arc.name))
-                if lower is None:
-                    continue
-                if lower in stack_files or lower == path:
-                    chain_from = stack_files.index(lower) if lower in stack_files else None
-                    links = on_stack[chain_from:] if chain_from is not None else []
-                    chain = ' -> '.join(f'{_display(f)} ({a})' for f, a in links)
-                    chain = (chain + ' -> ' if chain else '') + \
-                        f'{_display(path)} ({arc.name}) -> {_display(lower)}'
-                    key = frozenset([f for f, _ in links] + [path, lower])
-                    if key not in reported:
-                        reported.add(key)
-                        tok = arc.lower_token
-                        self.problems.append(Problem(
-                            ERROR, path, tok.line, tok.column,
-                            f'lower-level graph {arc.lower!r} includes itself: {chain}; '
-                            'a graph cannot be refined by itself'))
-                    continue
-                on_stack.append((path, arc.name))
-                total += visit(lower)
-                items += self.items.get(lower, 0)
-                on_stack.pop()
-                if total > MAX_INSTANCES or items > MAX_ITEMS:
-                    break
-            count[path] = total
-            self.items[path] = items
-            return total
+                return
+            on_chain[path] = len(frames)
+            frames.append([path, iter(desc.arcs), 1, len(desc.nodes) + len(desc.arcs),
+                           None, None])
 
-        total = visit(self.top_path)
+        enter(self.top_path)
+        while frames:
+            frame = frames[-1]
+            path = frame[0]
+            if frame[4] is not None:     # back from the lower file
+                frame[2] += count[frame[4]]
+                frame[3] += self.items.get(frame[4], 0)
+                frame[4] = frame[5] = None
+                if frame[2] > MAX_INSTANCES or frame[3] > MAX_ITEMS:
+                    frame[1] = iter(())
+            arc = next(frame[1], None)
+            if arc is None:
+                count[path], self.items[path] = frame[2], frame[3]
+                del on_chain[path]
+                frames.pop()
+                continue
+            lower = self.lower_of.get((path, arc.name))
+            if lower is None:
+                continue
+            if lower in on_chain:
+                links = [(f[0], f[5]) for f in frames[on_chain[lower]:-1]]
+                chain = ' -> '.join(f'{_display(f)} ({a})' for f, a in links)
+                chain = (chain + ' -> ' if chain else '') + \
+                    f'{_display(path)} ({arc.name}) -> {_display(lower)}'
+                key = frozenset([f for f, _ in links] + [path, lower])
+                if key not in reported:
+                    reported.add(key)
+                    tok = arc.lower_token
+                    self.problems.append(Problem(
+                        ERROR, path, tok.line, tok.column,
+                        f'lower-level graph {arc.lower!r} includes itself: {chain}; '
+                        'a graph cannot be refined by itself'))
+                continue
+            frame[4], frame[5] = lower, arc.name
+            enter(lower)
+
+        total = count.get(self.top_path, 0)
         if total > MAX_INSTANCES:
             self.problems.append(Problem(
                 ERROR, self.top_path, 0, 0,
@@ -203,15 +218,27 @@ class _Loader:
         best: dict[str, Optional[Cost]] = {}
 
         def best_cost(path: str) -> Optional[Cost]:
-            if path in best:
-                return best[path]
-            best[path] = None  # guards against include cycles (already reported)
-            desc = self.descs[path]
-            arc_cost: dict[str, Cost] = {}
-            for arc in desc.arcs:
-                lower = self.lower_of.get((path, arc.name))
-                arc_cost[arc.name] = best_cost(lower) if lower else arc.cost
-            best[path] = static_best_cost(desc, arc_cost)
+            # Post-order over the include DAG with an explicit stack (no recursion limit).
+            expanded: set[str] = set()
+            stack = [path]
+            while stack:
+                top = stack[-1]
+                if top in best:
+                    stack.pop()
+                    continue
+                desc = self.descs[top]
+                lowers = [self.lower_of.get((top, arc.name)) for arc in desc.arcs]
+                pending = [lower for lower in lowers if lower is not None and lower not in best]
+                if pending and top not in expanded:
+                    expanded.add(top)
+                    stack.extend(pending)
+                    continue
+                if pending:              # an include cycle (already reported as an error)
+                    best[top] = None
+                    continue
+                arc_cost = {arc.name: best[lower] if lower else arc.cost
+                            for arc, lower in zip(desc.arcs, lowers)}
+                best[top] = static_best_cost(desc, arc_cost)
             return best[path]
 
         for path, desc in self.descs.items():
@@ -238,9 +265,16 @@ class _Loader:
         users: list[list[int]] = []
         pending_lower: list[tuple[int, int]] = []  # (arc id, instance id) to patch
 
-        def instantiate(path: str, scope: str, upper: Optional[int], depth: int) -> int:
+        # Depth first, each instance before the instances refining its arcs (ids follow that
+        # order); an explicit stack, as hierarchies may be deeper than the recursion limit.
+        todo: list[tuple[str, str, Optional[int], int]] = [
+            (self.top_path, self.descs[self.top_path].name, None, 0)]
+        while todo:
+            path, scope, upper, depth = todo.pop()
             desc = self.descs[path]
             inst_id = len(instances)
+            if upper is not None:
+                pending_lower.append((upper, inst_id))
             node_ids = {}
             first_node = len(nodes)
             for decl in desc.nodes:
@@ -264,16 +298,13 @@ class _Loader:
                                            node_ids[desc.root], upper, depth,
                                            range(first_node, len(nodes)),
                                            range(first_arc, len(arcs)), leaves))
+            refined = []
             for decl, arc_id in zip(decls, range(first_arc, len(arcs))):
                 lower = self.lower_of.get((path, decl.name))
                 if lower is not None:
-                    lower_desc = self.descs[lower]
-                    child = instantiate(lower, f'{scope}:{decl.name}:{lower_desc.name}',
-                                        arc_id, depth + 1)
-                    pending_lower.append((arc_id, child))
-            return inst_id
-
-        instantiate(self.top_path, self.descs[self.top_path].name, None, 0)
+                    refined.append((lower, f'{scope}:{decl.name}:{self.descs[lower].name}',
+                                    arc_id, depth + 1))
+            todo.extend(reversed(refined))
         for arc_id, child in pending_lower:
             a = arcs[arc_id]
             arcs[arc_id] = HyperArc(a.id, a.instance, a.name, a.parent, a.children, a.cost,
