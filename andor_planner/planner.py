@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import heapq
-from typing import Iterable, NamedTuple, Optional, Union
+from typing import Iterable, Iterator, NamedTuple, Optional, Union
 
 from .agents import AgentConfig
 from .graph import TaskGraph
@@ -237,9 +237,24 @@ class Planner:
         known = self._active.get(inst)
         if known is not None:
             return known
-        upper = self.graph.instances[inst].upper_arc
-        active = self._arc_enabled(upper) and self.instance_active(self._arc_instance[upper])
-        self._active[inst] = active
+        # Up the chain of upper arcs (a loop: hierarchies may be deeper than the recursion
+        # limit). Every instance on the way shares the answer: it is active exactly when
+        # all the upper arcs above it are enabled.
+        chain = []
+        active = True
+        while inst:
+            known = self._active.get(inst)
+            if known is not None:
+                active = known
+                break
+            chain.append(inst)
+            upper = self.graph.instances[inst].upper_arc
+            if not self._arc_enabled(upper):
+                active = False
+                break
+            inst = self._arc_instance[upper]
+        for seen in chain:
+            self._active[seen] = active
         return active
 
     def _arc_enabled(self, a: int) -> bool:
@@ -576,21 +591,45 @@ class Planner:
             self._log.append((container, key, True))
             container.discard(key)
 
+    # The propagation of a report (activation down into lower graphs, the cascade up when a
+    # lower root is solved) is as deep as the hierarchy, which may be deeper than Python's
+    # recursion limit. So the steps are generators: each yields the sub-step it needs done
+    # first, and `_run` drives them with an explicit stack, in the same depth-first order a
+    # recursive call would have.
+    @staticmethod
+    def _run(step: Iterator) -> None:
+        stack = [step]
+        while stack:
+            sub = next(stack[-1], None)
+            if sub is None:
+                stack.pop()
+            else:
+                stack.append(sub)
+
     def _solve_node(self, n: int) -> None:
+        self._run(self._solve_node_steps(n))
+
+    def _solve_arc(self, a: int) -> None:
+        self._run(self._solve_arc_steps(a))
+
+    def _activate(self, inst: int) -> None:
+        self._run(self._activate_steps(inst))
+
+    def _solve_node_steps(self, n: int) -> Iterator:
         self._put(self.status, n, SOLVED)
         self._set_discard(self.feasible_nodes, n)
         self._dirty_nodes.add(n)
         for a in self.graph.nodes[n].users:
             self._put(self.pending, a, self.pending[a] - 1)
             if self.pending[a] == 0:
-                self._maybe_enable(a)
+                yield self._maybe_enable_steps(a)
         upper = self._upper_of_root.get(n)
         if upper is not None and not self.arc_solved[upper] and self._arc_enabled(upper):
             self._effects.append(f'lower graph done: hyper-arc {self.graph.arcs[upper].name} '
                                  f'of {self.graph.scope_of_arc(upper)} solved')
-            self._solve_arc(upper)
+            yield self._solve_arc_steps(upper)
 
-    def _solve_arc(self, a: int) -> None:
+    def _solve_arc_steps(self, a: int) -> Iterator:
         g = self.graph
         self._put(self.arc_solved, a, True)
         self._set_discard(self.enabled_arcs, a)
@@ -608,9 +647,9 @@ class Planner:
             self._set_add(self.feasible_nodes, p)
             self._dirty_nodes.add(p)
             if self.auto_solve_parents:
-                self._solve_node(p)
+                yield self._solve_node_steps(p)
 
-    def _maybe_enable(self, a: int) -> None:
+    def _maybe_enable_steps(self, a: int) -> Iterator:
         if self.pending[a] or self.blocked[a] or self.arc_solved[a]:
             return
         self._set_add(self.enabled_arcs, a)
@@ -618,9 +657,9 @@ class Planner:
         lower = self.graph.arcs[a].lower
         if lower is not None and self.status[self._parent[a]] == OPEN and \
                 self.instance_active(self.graph.arcs[a].instance):
-            self._activate(lower)
+            yield self._activate_steps(lower)
 
-    def _activate(self, inst: int) -> None:
+    def _activate_steps(self, inst: int) -> Iterator:
         """A lower instance becomes active: its leaves stand for the upper children."""
         instance = self.graph.instances[inst]
         if inst:
@@ -629,7 +668,7 @@ class Planner:
             if self.status[leaf] != OPEN:
                 continue
             if inst and self.lower_leaves == 'auto':
-                self._solve_node(leaf)
+                yield self._solve_node_steps(leaf)
             else:
                 self._put(self.status, leaf, FEASIBLE)
                 self._set_add(self.feasible_nodes, leaf)
