@@ -509,3 +509,21 @@ def test_large_costs_do_not_wrap(write_graph):
     assert costs == {'expensive': 200, 'cheap': 130, 'huge': 10 ** 20}
     assert min(costs, key=costs.get) == 'cheap'
     assert [s.name for s in planner.plan()] == ['cheap', 'r']
+
+
+def write_chain(folder, depth: int) -> str:
+    """L0 refined by L1 refined by ... L<depth-1>: a hierarchy `depth` levels deep."""
+    for i in range(depth):
+        lower = f'L{i + 1}' if i + 1 < depth else '-'
+        (folder / f'L{i}.txt').write_text(f'G{i} 2 r\nr 0\nx 0\nh 1 r 1 {lower}\nx\n')
+    return str(folder / 'L0.txt')
+
+
+def test_depth_is_unlimited_for_the_loader(tmp_path):
+    """Deeper than Python's recursion limit (1000): no RecursionError, a loaded graph."""
+    depth = 1100
+    graph, problems = check_graph(write_chain(tmp_path, depth))
+    assert problems == [] and graph.depth == depth and len(graph.instances) == depth
+    deepest = graph.instances[-1]
+    assert deepest.scope == ':'.join(['G0'] + [f'h:G{i}' for i in range(1, depth)])
+    assert deepest.depth == depth - 1

@@ -709,3 +709,24 @@ def test_the_planning_core_does_not_import_rclpy():
     result = subprocess.run([sys.executable, '-c', code], cwd=root, capture_output=True,
                             text=True, check=True)
     assert result.stdout.strip() == '[]'
+
+
+def test_depth_is_unlimited_for_the_planner(tmp_path):
+    """Activation down and the cascade up through more levels than Python's recursion
+    limit allows recursive calls."""
+    depth = 1100
+    for i in range(depth):
+        lower = f'L{i + 1}' if i + 1 < depth else '-'
+        (tmp_path / f'L{i}.txt').write_text(f'G{i} 2 r\nr 0\nx 0\nh 1 r 1 {lower}\nx\n')
+    graph = load_graph(str(tmp_path / 'L0.txt'))
+    for options, steps in (({}, depth + 2), ({'auto_solve_parents': True}, 2),
+                           ({'lower_leaves': 'report', 'auto_solve_parents': True}, depth + 1)):
+        planner = Planner(graph, **options)
+        assert planner.remaining_cost == 1
+        for _ in range(steps):
+            item = planner.feasible()[0][0]
+            accept(planner, (item.kind, item.name, item.scope))
+        assert planner.solved
+        while planner.history:
+            planner.undo()
+        assert names(planner) == [(N, 'x')]
