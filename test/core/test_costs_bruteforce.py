@@ -19,7 +19,7 @@ from typing import Optional
 import pytest
 
 from andor_planner.graph import load_graph
-from andor_planner.planner import FEASIBLE, HYPERARC, NODE, Planner, SOLVED
+from andor_planner.planner import FEASIBLE, HYPERARC, NODE, OPEN, Planner, SOLVED
 
 from conftest import all_costs, snapshot, write_file
 
@@ -172,7 +172,7 @@ def expected_offered(p: Planner) -> tuple[set, set]:
 
     def arc_feasible(a: int) -> bool:
         arc = g.arcs[a]
-        return (not p.arc_solved[a] and p.status[arc.parent] == 0
+        return (not p.arc_solved[a] and p.status[arc.parent] == OPEN
                 and all(p.status[c] == SOLVED and p.consumed_by[c] < 0
                         for c in arc.children))
 

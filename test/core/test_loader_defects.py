@@ -239,7 +239,7 @@ def test_cycle_is_printed(write_graph):
         c
     ''')
     e = the_error(path)
-    assert e.line in (8, 10) and e.column == 1
+    at(e, path, 8, 1)                  # the first arc on the cycle
     cycle = re.search(r'cycle: ([^\s;]+(?: -> [^\s;]+)+)', e.message).group(1).split(' -> ')
     assert cycle[0] == cycle[-1] and sorted(set(cycle)) == ['a', 'b', 'h3', 'h7']
     # Each "x -> h -> y" step is one hyper-arc of the file, read either way.

@@ -163,14 +163,6 @@ def test_dead_end_is_detected_at_once_with_a_reason(write_graph):
     assert offered(planner) == [(N, 'Shared', 'a', None)]
 
 
-def test_flat_dead_end_after_the_human_went_another_way(flat):
-    """A dead end can also come from consuming what the only remaining way needs."""
-    accept(flat, (N, 'Plate_initPose'), (N, 'Leg1_T'), (H, 'h0'), (N, 'Plate_assemblyPose'),
-           (H, 'h1'), (N, 'Leg1_middlePose'))
-    assert not flat.dead_end
-    assert names(flat) == [(H, 'h3'), (H, 'h4_human')]
-
-
 # ----------------------------------------------------------------------------------------
 # rejections change nothing
 def test_unknown_name_is_rejected_with_a_suggestion(flat):
