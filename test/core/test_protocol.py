@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import subprocess
 import sys
 
@@ -224,6 +225,39 @@ def test_a_human_who_acts_otherwise_is_followed(flat):
     outcome = flat.report(H, 'h31', None, 'human')
     assert outcome.accepted and outcome.reason == 'accepted (done by human, planned for ' \
         'robot)'
+
+
+def test_nothing_a_client_sends_crashes_and_every_rejection_changes_nothing(table2):
+    """Random reports (offered items, arbitrary names, scopes, kinds and agents), undos and
+    resets on the hierarchical table."""
+    rng = random.Random(7)
+    words = sorted(set(table2.nodes_by_name) | set(table2.arcs_by_name)) + [
+        '', 'x', 'h', 'Leg', '\u00e9', 'a' * 600]
+    scopes = [i.scope for i in table2.instances] + [None, None, 'TableAssembly:h1', ':']
+    kinds = [N, H, 'edge']
+    agents = [None, None, 'robot', 'human', 'bob']
+    accepted = rejected = 0
+    for _ in range(40):
+        planner = Planner(table2, auto_solve_parents=rng.random() < 0.5,
+                          lower_leaves=rng.choice(['auto', 'report']))
+        for _ in range(60):
+            draw = rng.random()
+            if draw < 0.08:
+                planner.undo()
+            elif draw < 0.1:
+                planner.reset()
+            elif draw < 0.55 and planner.feasible():
+                item = rng.choice(planner.feasible())[0]
+                assert planner.report(item.kind, item.name, item.scope).accepted
+            else:
+                before = snapshot(planner)
+                outcome = planner.report(rng.choice(kinds), rng.choice(words),
+                                         rng.choice(scopes), rng.choice(agents))
+                accepted += outcome.accepted
+                rejected += not outcome.accepted
+                if not outcome.accepted:
+                    assert snapshot(planner) == before, outcome
+    assert accepted > 0 and rejected > 500, (accepted, rejected)
 
 
 # ----------------------------------------------------------------------------------------
