@@ -605,6 +605,7 @@ def test_submit_payload_forms(tmp_path):
     ('{"name": 3}', 'must be a string'),
     (b'\xff\xfe', 'not UTF-8'),
     ('[' * 100000 + ']' * 100000, 'above the limit'),
+    ('[' * 30000 + ']' * 30000, 'nested too deeply'),
     ('[' + ', '.join(['"Leg1_T"'] * 1001) + ']', 'limit is 1000'),
 ])
 def test_malformed_payloads_are_one_rejection_and_apply_nothing(tmp_path, payload, says):
