@@ -24,6 +24,8 @@ from rclpy.timer import Timer
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
+from .planner_node import ignore_late_interrupts
+
 #: Matches the planner's latched outputs, so the current state arrives on joining.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -158,6 +160,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        ignore_late_interrupts()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

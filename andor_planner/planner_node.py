@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass
 import os
+import signal
 import sys
 import threading
 import traceback
@@ -32,15 +33,11 @@ from std_srvs.srv import Trigger
 from .agents import AgentConfig, AgentsFileError, agent_config_from_dict, load_agents_file
 from .documents import (assignments_document, dumps, event_document, feasible_document,
                         plan_document, scoped_name)
+from .dot import to_dot
 from .graph import check_graph, TaskGraph
 from .planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Outcome
 from .session import Session
 from .share import find_share_directory, ShareNotFoundError
-
-try:
-    from .dot import to_dot
-except ImportError:  # dot.py is written in parallel; until it exists there is no DOT output
-    to_dot = None
 
 NODE_NAME = 'andor_planner'
 #: Keep-last depth of the report inputs: ten seconds of reports at 1000/s fit, so a burst
@@ -322,7 +319,7 @@ class PlannerNode(Node):
         self._publish_dot()
 
     def _publish_dot(self) -> None:
-        if to_dot is not None and self._param('publish_dot'):
+        if self._param('publish_dot'):
             self._dot_pub.publish(String(data=to_dot(self._session.planner)))
 
     def _publish_events(self, outcomes: list[Outcome], source: str) -> None:
@@ -421,8 +418,7 @@ class PlannerNode(Node):
         response.success, response.message = False, 'internal error; see the node log'
         with self._guarded(name), self._lock:
             outcome = change()
-            # A reset starts the planner's revision over, so it may not look like a change.
-            self._publish_state(force=name == 'reset' and outcome.accepted)
+            self._publish_state()
             self._publish_events([outcome], name)
             response.success = outcome.accepted
             response.message = dumps(event_document(outcome, self._session.planner.revision,
@@ -472,7 +468,8 @@ class PlannerNode(Node):
         self._staged = None
 
     def _switch_graph(self, loaded: LoadedGraph) -> None:
-        # The old session lets go of the journal first, so the new one can judge it.
+        # The old session lets go of the journal first, so the new one can judge it. The
+        # new planner counts revisions from the start: publish whatever its number.
         self._session.close()
         self._loaded = loaded
         self._session = self._open_session(loaded)
@@ -494,6 +491,17 @@ def _diagnostic_value(value: object) -> str:
     return '' if value is None else str(value)
 
 
+def ignore_late_interrupts() -> None:
+    """Call once the spin has ended: the KeyboardInterrupt of the same SIGINT is dropped.
+
+    rclpy's signal handler shuts the context down, which ends the spin, and chains to
+    Python's, which raises KeyboardInterrupt at some later bytecode: in the clean-up, or
+    after it, and the process would die of SIGINT instead of exiting 0. Python drops a
+    pending signal whose handler has become SIG_IGN.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def main(args: Optional[list[str]] = None) -> int:
     """Run the planner node until SIGINT/SIGTERM; exit 1 on a configuration error."""
     rclpy.init(args=args)
@@ -506,11 +514,19 @@ def main(args: Optional[list[str]] = None) -> int:
         logger.fatal('not started: fix the problems above')
         rclpy.try_shutdown()
         return 1
+    except (Exception, KeyboardInterrupt) as err:  # noqa: B902
+        if rclpy.ok() and not isinstance(err, KeyboardInterrupt):
+            raise   # a bug: the traceback is wanted
+        # SIGINT/SIGTERM while the node was being built: the context is already gone.
+        ignore_late_interrupts()
+        rclpy.try_shutdown()
+        return 0
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        ignore_late_interrupts()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -1,0 +1,337 @@
+"""The planner node in this process, driven only through its topics, services and parameters.
+
+Each test feeds a parallel core `Session` the same reports and asserts that what the node
+publishes is exactly the core's answer: the node must add nothing and lose nothing.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+
+from diagnostic_msgs.msg import DiagnosticStatus
+import pytest
+
+from andor_planner.agents import load_agents_file
+from andor_planner.dot import to_dot
+from andor_planner.generate import write_table
+from andor_planner.graph import load_graph
+from andor_planner.planner import Item, NODE, HYPERARC, Planner
+from andor_planner.planner_node import PlannerConfigError, PlannerNode
+from andor_planner.session import Session
+from andor_planner.share import default_graph_path
+
+from conftest import assert_probe_matches, ExpectedState, Probe
+
+SEED = default_graph_path()
+SOURCE = {NODE: 'solved_nodes', HYPERARC: 'solved_hyperarcs'}
+
+
+def cheapest(planner: Planner) -> Item:
+    """The golden-trace client policy: least cost, nodes before arcs, then file order."""
+    item, _ = min(planner.feasible(), key=lambda pair: math.inf if pair[1] is None
+                  else pair[1])
+    return item
+
+
+def payload_for(planner: Planner, item: Item) -> str:
+    """A bare name where it is unambiguous (as a user would type it), else a JSON object."""
+    if planner.resolve(item.kind, item.name) == item.id:
+        return item.name
+    return json.dumps({'name': item.name, 'graph': item.scope})
+
+
+def play_to_end(probe: Probe, expected: ExpectedState, first_as_list: bool = False
+                ) -> int:
+    """Report the cheapest item until solved, checking every latched output at each step;
+    return the number of reports."""
+    assert_probe_matches(probe, expected, 'the initial state')
+    planner = expected.planner
+    events_before = len(probe.events)
+    expected_events = []
+    reports = 0
+    if first_as_list:
+        # One message, several items: applied in order, one event each.
+        payload = json.dumps([{'name': i.name, 'graph': i.scope}
+                              for i, _ in planner.feasible() if i.kind == NODE])
+        outcomes = expected.session.submit(NODE, payload)
+        assert outcomes and all(o.accepted for o in outcomes)
+        expected_events += [expected.event(o, SOURCE[NODE]) for o in outcomes]
+        probe.send(NODE, payload)
+        reports += len(outcomes)
+        assert_probe_matches(probe, expected, f'after the list {payload}')
+    while not planner.solved:
+        assert reports < 200, 'the run does not end'
+        item = cheapest(planner)
+        payload = payload_for(planner, item)
+        [outcome] = expected.session.submit(item.kind, payload)
+        assert outcome.accepted, outcome.reason
+        expected_events.append(expected.event(outcome, SOURCE[item.kind]))
+        probe.send(item.kind, payload)
+        reports += 1
+        assert_probe_matches(probe, expected, f'after report {reports}: {item.kind} '
+                                              f'{payload}')
+    assert probe.feasible['solved'] is True
+    probe.wait_for(lambda: len(probe.events) == events_before + len(expected_events),
+                   'one event per report')
+    assert probe.events[events_before:] == expected_events
+    return reports
+
+
+def expected_for(path: str, **options) -> ExpectedState:
+    return ExpectedState(Session(load_graph(path), **options))
+
+
+def assert_no_repeats(history: list[str]) -> None:
+    """next_action is republished only when its value changes."""
+    assert all(a != b for a, b in zip(history, history[1:])), history
+
+
+# ----------------------------------------------------------------------------------------
+def test_shipped_example_played_to_the_end_through_the_topics(ros):
+    ros.planner(diagnostics_period=0.1)
+    probe = ros.probe()
+    expected = expected_for(SEED)
+    scopes = {item.scope for item, _ in expected.planner.feasible()}
+    assert scopes == {'TableAssembly'}
+
+    reports = play_to_end(probe, expected, first_as_list=True)
+
+    assert reports == 13   # 3 leaves, h0, the plate, 2 x (h2, lower root, leg), h3, root
+    assert probe.feasible['remaining_cost'] == 0 and probe.feasible['progress']['fraction'] \
+        == 1.0
+    for agent, history in probe.next_action_history.items():
+        assert_no_repeats(history)
+    assert 'TableAssembly:h1:ConnectLegPlate:h2' in probe.next_action_history['robot']
+    assert 'TableAssembly:h2:ConnectLegPlate:h2' in probe.next_action_history['robot']
+    probe.wait_for(lambda: probe.dot == to_dot(expected.planner), 'the final graph_dot')
+
+    def diagnostics_say_solved():
+        if probe.diagnostics is None:
+            return False
+        values = {kv.key: kv.value for kv in probe.diagnostics.status[0].values}
+        return values['solved'] == 'true' and values['accepted_reports'] == '13'
+    probe.wait_for(diagnostics_say_solved, '/diagnostics saying solved')
+    status = probe.diagnostics.status[0]
+    assert status.name == 'andor_planner: task planner' and status.level == DiagnosticStatus.OK
+    assert status.message == 'solved'
+
+
+@pytest.mark.parametrize('lower_leaves, reports', [('auto', 4 * 2 + 5), ('report', 6 * 2 + 5)])
+def test_generated_hierarchical_table_played_to_the_end(ros, tmp_path, lower_leaves,
+                                                        reports):
+    path = write_table(str(tmp_path), 2, hierarchical=True)
+    ros.planner(graph_file=path, lower_leaves=lower_leaves)
+    probe = ros.probe()
+    expected = expected_for(path, lower_leaves=lower_leaves)
+
+    assert play_to_end(probe, expected) == reports
+    assert probe.feasible['graph'] == 'TableAssembly'
+
+
+def advance_to_first_lower_graph(probe: Probe, expected: ExpectedState) -> None:
+    """Seed example: solve the leaves, h0 and the plate: TableAssembly:h1:ConnectLegPlate
+    is active, TableAssembly:h2:ConnectLegPlate is not."""
+    for kind, name in [(NODE, 'Plate_initialPose'), (NODE, 'Leg1_initialPose'),
+                       (NODE, 'Leg2_initialPose'), (HYPERARC, 'h0'),
+                       (NODE, 'Plate_assemblyPose')]:
+        [outcome] = expected.session.submit(kind, name)
+        assert outcome.accepted
+        # The two topics are not ordered with respect to each other: wait for each answer.
+        assert probe.send_and_wait_event(kind, name) == expected.event(outcome, SOURCE[kind])
+    assert_probe_matches(probe, expected, 'the first lower graph active')
+    assert {i.scope for i, _ in expected.planner.feasible()} == {
+        'TableAssembly:h1:ConnectLegPlate'}
+
+
+REJECTIONS = [
+    ('unknown', NODE, 'Table_Nowhere', 'unknown node'),
+    ('ambiguous', NODE, 'Leg_middlePose', 'ambiguous node name'),
+    ('not yet feasible', HYPERARC, 'h3', 'not feasible yet'),
+    ('inactive lower instance', HYPERARC,
+     '{"name": "h2", "graph": "TableAssembly:h2:ConnectLegPlate"}', 'is not active'),
+    ('malformed JSON', HYPERARC, '{"name": "h2", "graph": ', 'malformed report'),
+    ('empty string', NODE, '', 'empty report'),
+    ('already solved', NODE, 'Plate_initialPose', 'already solved'),
+    ('arc on the nodes topic', NODE, 'h0', 'report it on solved_hyperarcs'),
+    ('one bad item spoils the list', NODE, '[{"name": "Leg1_initialPose"}, 5]',
+     'malformed report'),
+    ('unknown agent', HYPERARC, '{"name": "h2", "agent": "nobody"}', 'unknown agent'),
+]
+
+
+def test_every_rejection_is_an_event_and_changes_nothing(ros):
+    ros.planner(diagnostics_period=0.1)
+    probe = ros.probe()
+    expected = expected_for(SEED)
+    advance_to_first_lower_graph(probe, expected)
+    plan_before = expected.plan()
+    feasible_messages = probe.feasible_count
+
+    for case, kind, payload, reason in REJECTIONS:
+        [outcome] = expected.session.submit(kind, payload)
+        assert not outcome.accepted and reason in outcome.reason, case
+        event = probe.send_and_wait_event(kind, payload)
+        assert event == expected.event(outcome, SOURCE[kind]), case
+        assert event['accepted'] is False and reason in event['reason'], case
+        # get_plan is answered after the report was handled: the state did not move.
+        assert json.loads(probe.call('get_plan').message) == plan_before, case
+        assert probe.feasible_count == feasible_messages, f'{case}: feasible republished'
+        assert_probe_matches(probe, expected, case)
+
+    def rejected_count():
+        if probe.diagnostics is None:
+            return None
+        values = {kv.key: kv.value for kv in probe.diagnostics.status[0].values}
+        return values['rejected_reports']
+    probe.wait_for(lambda: rejected_count() == str(len(REJECTIONS)),
+                   f'/diagnostics counting {len(REJECTIONS)} rejections')
+    # ... and the run goes on as if nothing had happened.
+    [outcome] = expected.session.submit(HYPERARC, 'h2')
+    assert outcome.accepted
+    probe.send(HYPERARC, 'h2')
+    assert_probe_matches(probe, expected, 'h2 after the rejections')
+
+
+def test_get_plan_undo_and_reset_services(ros):
+    ros.planner()
+    probe = ros.probe()
+    expected = expected_for(SEED)
+    assert json.loads(probe.call('get_plan').message) == expected.plan()
+
+    response = probe.call('undo')
+    outcome = expected.session.undo()
+    assert not response.success and json.loads(response.message) == \
+        expected.event(outcome, 'undo')
+
+    advance_to_first_lower_graph(probe, expected)
+    response = probe.call('get_plan')
+    assert response.success
+    plan = json.loads(response.message)
+    assert plan == expected.plan() and plan['schema'] == 'andor_planner/plan/1'
+    assert plan['steps'][0]['graph'] == 'TableAssembly:h1:ConnectLegPlate'
+
+    response = probe.call('undo')
+    outcome = expected.session.undo()
+    assert response.success and outcome.accepted
+    assert json.loads(response.message) == expected.event(outcome, 'undo')
+    assert_probe_matches(probe, expected, 'after undo')
+    assert probe.feasible['feasible'][0]['name'] == 'Plate_assemblyPose'
+
+    response = probe.call('reset')
+    outcome = expected.session.reset()
+    assert response.success
+    assert json.loads(response.message) == expected.event(outcome, 'reset')
+    assert_probe_matches(probe, expected, 'after reset')
+    initial = expected_for(SEED).feasible()
+    assert probe.feasible['revision'] > plan['revision']   # never goes back, even on reset
+    assert probe.feasible == dict(initial, revision=probe.feasible['revision'])
+    actions = ['undo', NODE, NODE, NODE, HYPERARC, NODE, 'undo', 'reset']
+    probe.wait_for(lambda: len(probe.events) == len(actions), 'the events of the services')
+    assert [e['action'] for e in probe.events] == actions
+
+
+def test_a_late_subscriber_gets_the_current_state(ros):
+    ros.planner()
+    first = ros.probe()
+    expected = expected_for(SEED)
+    advance_to_first_lower_graph(first, expected)
+    [outcome] = expected.session.submit(HYPERARC, 'h2')
+    first.send(HYPERARC, 'h2')
+    assert_probe_matches(first, expected, 'after h2')
+
+    late = ros.probe()   # joins now: everything latched arrives without a new report
+    assert_probe_matches(late, expected, 'the latched state, for a late joiner')
+    late.wait_for(lambda: late.dot == to_dot(expected.planner), 'the latched graph_dot')
+    assert late.dot.startswith('digraph')
+    assert late.feasible_count == 1
+
+
+def test_graph_file_change_at_run_time(ros, tmp_path):
+    ros.planner()
+    probe = ros.probe()
+    expected = expected_for(SEED)
+    advance_to_first_lower_graph(probe, expected)
+
+    table = write_table(str(tmp_path / 'table'), 3, hierarchical=True)
+    result = probe.set_planner_parameter('graph_file', table)
+    assert result.successful, result.reason
+    switched = expected_for(table)
+    assert_probe_matches(probe, switched, 'the new graph, from its start')
+    assert probe.planner_parameter('graph_file') == table
+    assert any(i['name'] == 'Plate_initPose' for i in probe.feasible['feasible'])
+
+    broken = tmp_path / 'broken.txt'
+    broken.write_text('Broken 2 Root\nRoot 0\nLeaf x\nh1 1 Root 1 -\nLeaf\n')
+    feasible_messages = probe.feasible_count
+    result = probe.set_planner_parameter('graph_file', str(broken))
+    assert not result.successful
+    assert f'{broken}:3:6: error:' in result.reason, result.reason
+    assert table in result.reason   # says which graph it keeps
+    assert probe.planner_parameter('graph_file') == table
+    assert json.loads(probe.call('get_plan').message) == switched.plan()
+    assert probe.feasible_count == feasible_messages
+
+    # The kept graph still takes reports.
+    [outcome] = switched.session.submit(NODE, 'Plate_initPose')
+    assert outcome.accepted
+    probe.send(NODE, 'Plate_initPose')
+    assert_probe_matches(probe, switched, 'a report after the refused change')
+
+    result = probe.set_planner_parameter('lower_leaves', 'report')
+    assert not result.successful and 'read-only' in result.reason
+    assert not probe.set_planner_parameter('diagnostics_period', 100.0).successful
+    assert probe.set_planner_parameter('diagnostics_period', 0.5).successful
+
+
+def test_next_action_topic_for_every_agent(ros, tmp_path):
+    agents_file = tmp_path / 'agents.yaml'
+    agents_file.write_text('agents: [robot, human, helper]\nassign:\n  h0: helper\n')
+    ros.planner(agents_file=str(agents_file))
+    probe = ros.probe(agents=('robot', 'human', 'helper'))
+    expected = ExpectedState(Session(load_graph(SEED), load_agents_file(str(agents_file))))
+    assert set(expected.next_actions()) == {'robot', 'human', 'helper'}
+    assert_probe_matches(probe, expected, 'the initial state')
+    assert probe.next_action == {'robot': '', 'human': '', 'helper': ''}
+
+    for name in ('Plate_initialPose', 'Leg1_initialPose'):
+        expected.session.submit(NODE, name)
+        probe.send(NODE, name)
+    assert_probe_matches(probe, expected, 'h0 feasible')
+    assert probe.next_action == {'robot': '', 'human': '', 'helper': 'TableAssembly:h0'}
+    assert probe.assignments['assignments']['helper']['name'] == 'h0'
+
+    payload = json.dumps({'name': 'h0', 'graph': 'TableAssembly', 'agent': 'helper'})
+    expected.session.submit(HYPERARC, payload)
+    probe.send(HYPERARC, payload)
+    assert_probe_matches(probe, expected, 'after the helper did h0')
+    assert probe.next_action['helper'] == ''
+    assert probe.events[-1]['agent'] == 'helper'
+    for history in probe.next_action_history.values():
+        assert_no_repeats(history)
+
+
+def test_a_broken_start_configuration_lists_every_problem(ros_context, tmp_path):
+    broken = tmp_path / 'broken.txt'
+    broken.write_text('Broken 2 Root\nRoot 0\nLeaf -1\nh1 1 Root 1 -\nNope\n')
+    with pytest.raises(PlannerConfigError) as raised:
+        PlannerNode(context=ros_context, parameter_overrides=[
+            *_parameters(graph_file=str(broken), lower_leaves='sometimes',
+                         robot_agent='two words')])
+    text = '\n'.join(raised.value.lines)
+    assert f'{broken}:3:6: error:' in text
+    assert f'{broken}:5:1: error:' in text
+    assert "lower_leaves: 'sometimes'" in text
+    assert "'two words'" in text
+
+
+def _parameters(**values):
+    from rclpy.parameter import Parameter
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def test_shipped_files_are_found(ros):
+    assert os.path.isfile(SEED) and SEED.endswith(os.path.join('graphs', 'TableAssembly.txt'))
+    node = ros.planner()
+    assert node.get_parameter('graph_file').value == ''
+    assert node.get_name() == 'andor_planner'

@@ -1,0 +1,209 @@
+"""The node as a user runs it: separate processes, discovery over localhost, signals.
+
+Each test gives its processes a ROS domain of their own (ROS_AUTOMATIC_DISCOVERY_RANGE stays
+LOCALHOST) and a namespace of their own (so even another test run that happened to pick the
+same domain could not be mistaken for ours), and watches them from a probe node in a context
+on that domain.
+"""
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata
+import itertools
+import json
+import os
+import signal
+import subprocess
+import sys
+import sysconfig
+from typing import Iterator, Optional
+
+import pytest
+import rclpy
+from rclpy.context import Context
+
+import andor_planner
+from andor_planner.graph import load_graph
+from andor_planner.session import Session
+from andor_planner.share import default_graph_path
+
+from conftest import ExpectedState, Probe, Spinner, subprocess_domain, TIMEOUT
+
+SOURCE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(andor_planner.__file__)))
+SIGNAL_TIMEOUT = 20.0
+_namespaces = itertools.count()
+
+
+def unique_namespace() -> str:
+    return f'/test{os.getpid()}_{next(_namespaces)}'
+
+
+def entry_point(name: str) -> list[str]:
+    """The console script a user runs, or the same main() through ``python -m``."""
+    script = os.path.join(sysconfig.get_path('scripts'), name)
+    if os.access(script, os.X_OK):
+        return [script]
+    return [sys.executable, '-m', f'andor_planner.{name}']
+
+
+def ros_environment(tmp_path, domain: int, run_source: bool = True) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain),
+               ROS_LOG_DIR=str(tmp_path / 'ros_log'))
+    if run_source:
+        # The code under test, even where an older copy is installed.
+        env['PYTHONPATH'] = os.pathsep.join(filter(None, [SOURCE_PARENT,
+                                                          env.get('PYTHONPATH')]))
+    return env
+
+
+class Processes:
+    """Subprocesses of one test; whatever is still running at the end is killed."""
+
+    def __init__(self, tmp_path):
+        self.tmp_path = tmp_path
+        self.started: list[tuple[subprocess.Popen, str]] = []
+
+    def start(self, name: str, command: list[str], env: dict[str, str]) -> subprocess.Popen:
+        stderr = open(self.tmp_path / f'{name}.stderr', 'w+', encoding='utf-8')
+        process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
+                                   stderr=stderr, start_new_session=True)
+        process.stderr_file = stderr
+        self.started.append((process, name))
+        return process
+
+    @staticmethod
+    def stderr(process: subprocess.Popen) -> str:
+        process.stderr_file.seek(0)
+        return process.stderr_file.read()
+
+    def close(self) -> None:
+        for process, _ in self.started:
+            if process.poll() is None:
+                process.kill()
+                process.wait(timeout=SIGNAL_TIMEOUT)
+            process.stderr_file.close()
+
+
+@pytest.fixture
+def processes(tmp_path) -> Iterator[Processes]:
+    started = Processes(tmp_path)
+    yield started
+    started.close()
+
+
+@contextlib.contextmanager
+def localhost_probe(domain: int, namespace: str) -> Iterator[Probe]:
+    """A probe in a context of its own that discovers processes on this machine only."""
+    saved = os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    context = Context()
+    try:
+        rclpy.init(context=context, domain_id=domain)
+        probe = Probe('process_probe', planner=f'{namespace}/andor_planner', context=context)
+    finally:
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
+    spinner = Spinner(context)
+    spinner.add(probe)
+    try:
+        yield probe
+    finally:
+        spinner.stop()
+        probe.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def stop(process: subprocess.Popen, signum: int) -> int:
+    process.send_signal(signum)
+    return process.wait(timeout=SIGNAL_TIMEOUT)
+
+
+def replay_events(events: list[dict]) -> ExpectedState:
+    """The core's state after the reports the node accepted, in the order it took them."""
+    expected = ExpectedState(Session(load_graph(default_graph_path())))
+    for event in events:
+        if event['accepted']:
+            outcome = expected.planner.report(event['action'], event['name'], event['graph'],
+                                              event['agent'])
+            assert outcome.accepted, (event, outcome.reason)
+    return expected
+
+
+def test_example_executor_plays_the_shipped_example_across_processes(processes, tmp_path):
+    domain = subprocess_domain()
+    env = ros_environment(tmp_path, domain)
+    namespace = unique_namespace()
+    planner = processes.start('planner_node', entry_point('planner_node') + [
+        '--ros-args', '-r', f'__ns:={namespace}'], env)
+    with localhost_probe(domain, namespace) as probe:
+        probe.wait_connected()
+        initial = ExpectedState(Session(load_graph(default_graph_path())))
+        assert probe.feasible == initial.feasible()
+        executor = processes.start('example_executor', entry_point('example_executor') + [
+            '--agent', 'robot', '--agent', 'human', '--delay', '0.05', '--exit-when-solved',
+            '--planner', f'{namespace}/andor_planner'], env)
+        probe.wait_for(lambda: probe.feasible['solved'], 'the executor solving the graph',
+                       timeout=60)
+        assert executor.wait(timeout=SIGNAL_TIMEOUT) == 0, processes.stderr(executor)
+        probe.wait_for(lambda: len(probe.events) >= 13, 'the events of the run')
+        assert all(e['accepted'] for e in probe.events), probe.events
+        assert {e['agent'] for e in probe.events if e['action'] == 'hyperarc'} == {'robot'}
+        assert probe.feasible == replay_events(probe.events).feasible()
+
+    assert stop(planner, signal.SIGTERM) == 0
+    log = processes.stderr(planner)
+    assert 'Traceback' not in log and 'offered first: node' in log, log
+
+
+def test_a_broken_graph_file_stops_the_node_with_every_problem(processes, tmp_path):
+    broken = tmp_path / 'broken.txt'
+    broken.write_text('Broken 2 Root\nRoot 0\nLeaf -1\nh1 1 Root 1 -\nNope\n')
+    env = ros_environment(tmp_path, subprocess_domain())
+    node = processes.start('planner_node', entry_point('planner_node') + [
+        '--ros-args', '-p', f'graph_file:={broken}'], env)
+    assert node.wait(timeout=60) != 0
+    log = processes.stderr(node)
+    assert f'{broken}:3:6: error:' in log and f'{broken}:5:1: error:' in log, log
+    assert 'Traceback' not in log
+
+
+def _installed_distribution() -> Optional[importlib.metadata.Distribution]:
+    """The andor_planner installed (not editable) into sys.prefix, if it is. Only
+    site-packages is searched: a source tree on sys.path may hold build metadata too."""
+    found = [d for d in importlib.metadata.distributions(path=[sysconfig.get_path('purelib')])
+             if d.metadata['Name'] == 'andor_planner']
+    if not found:
+        return None
+    direct_url = json.loads(found[0].read_text('direct_url.json') or '{}')
+    if direct_url.get('dir_info', {}).get('editable'):
+        return None
+    return found[0]
+
+
+def test_what_ros2_run_needs(processes, tmp_path, monkeypatch):
+    if _installed_distribution() is None:
+        pytest.skip('andor_planner is not installed non-editable into sys.prefix '
+                    f'({sys.prefix}); run `pip install .` (scripts/setup_venv.sh does)')
+    from ament_index_python.packages import get_package_prefix
+    monkeypatch.setenv('AMENT_PREFIX_PATH', sys.prefix)
+    assert get_package_prefix('andor_planner') == sys.prefix
+    for name in ('planner_node', 'example_executor'):
+        wrapper = os.path.join(sys.prefix, 'lib', 'andor_planner', name)
+        assert os.path.isfile(wrapper) and os.access(wrapper, os.X_OK), wrapper
+
+    domain = subprocess_domain()
+    env = ros_environment(tmp_path, domain, run_source=False)
+    env['AMENT_PREFIX_PATH'] = sys.prefix
+    namespace = unique_namespace()
+    # What `ros2 run andor_planner planner_node --ros-args ...` executes.
+    node = processes.start('planner_node', [
+        os.path.join(sys.prefix, 'lib', 'andor_planner', 'planner_node'),
+        '--ros-args', '-r', f'__ns:={namespace}'], env)
+    with localhost_probe(domain, namespace) as probe:
+        probe.wait_for(lambda: probe.feasible is not None, 'the installed node',
+                       timeout=TIMEOUT * 2)
+        assert probe.feasible['schema'] == 'andor_planner/feasible/1'
+        assert probe.feasible['solved'] is False
+    assert stop(node, signal.SIGINT) == 0
+    log = processes.stderr(node)
+    assert 'found via the ament index' in log and 'Traceback' not in log, log
