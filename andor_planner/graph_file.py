@@ -554,6 +554,8 @@ def read_graph_file(path: str) -> tuple[Optional[GraphDescription], list[Problem
             data = stream.read()
     except OSError as err:
         return None, [Problem(ERROR, path, 0, 0, f'cannot read the file: {err.strerror}')]
+    if data.startswith(b'\xef\xbb\xbf'):
+        data = data[3:]     # a UTF-8 byte order mark (Windows editors) is not text
     try:
         text = data.decode('utf-8')
     except UnicodeDecodeError as err:
