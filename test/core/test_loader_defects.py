@@ -527,3 +527,20 @@ def test_depth_is_unlimited_for_the_loader(tmp_path):
     deepest = graph.instances[-1]
     assert deepest.scope == ':'.join(['G0'] + [f'h:G{i}' for i in range(1, depth)])
     assert deepest.depth == depth - 1
+
+
+def test_utf8_byte_order_mark_is_not_part_of_the_graph_name(tmp_path):
+    """Windows editors may start a UTF-8 file with a BOM; the graph's scope must still be
+    the name the user wrote, or every scoped report would be refused."""
+    bom = '\ufeff'.encode()
+    (tmp_path / 'Top.txt').write_bytes(bom + GOOD.replace('h0 2 r 1 -', 'h0 2 r 1 Low')
+                                       .encode())
+    (tmp_path / 'Low.txt').write_bytes(bom + GOOD.replace('G 3', 'Low 3').encode())
+    graph = load_graph(str(tmp_path / 'Top.txt'))
+    assert [i.scope for i in graph.instances] == ['G', 'G:h0:Low']
+    (tmp_path / 'Bad.txt').write_bytes(bom + GOOD.replace('G 3 r', 'G 3 q').encode())
+    e = the_error(str(tmp_path / 'Bad.txt'))
+    assert (e.line, e.column) == (1, 5)
+    (tmp_path / 'Bin.txt').write_bytes(bom + b'G 1 r\nr \xff\n')
+    e = the_error(str(tmp_path / 'Bin.txt'))
+    assert (e.line, e.column) == (2, 3) and 'not UTF-8' in e.message
