@@ -551,7 +551,11 @@ def read_graph_file(path: str) -> tuple[Optional[GraphDescription], list[Problem
                                                      f'limit of {MAX_FILE_BYTES} bytes for '
                                                      'a graph file')]
         with open(path, 'rb') as stream:
-            data = stream.read()
+            # Bounded: a device or pipe (/dev/zero, <(...)) reports size 0 and may not end.
+            data = stream.read(MAX_FILE_BYTES + 1)
+        if len(data) > MAX_FILE_BYTES:
+            return None, [Problem(ERROR, path, 0, 0, f'the file holds more than the limit of '
+                                                     f'{MAX_FILE_BYTES} bytes for a graph file')]
     except OSError as err:
         return None, [Problem(ERROR, path, 0, 0, f'cannot read the file: {err.strerror}')]
     if data.startswith(b'\xef\xbb\xbf'):
