@@ -3,6 +3,7 @@ the format's extensions; exact costs."""
 from __future__ import annotations
 
 from fractions import Fraction
+import os
 import re
 
 import pytest
@@ -64,6 +65,13 @@ def test_unreadable_file(tmp_path):
     folder.mkdir()
     e = the_error(str(folder))
     assert 'cannot read' in e.message
+
+
+@pytest.mark.skipif(not os.path.exists('/dev/zero'), reason='needs /dev/zero')
+def test_endless_file_is_refused_not_read_forever():
+    """A device or pipe has no size to check first; reading must still stop."""
+    e = the_error('/dev/zero')
+    assert e.file == '/dev/zero' and 'more than the limit' in e.message
 
 
 def test_missing_lower_file_lists_every_path_tried(write_graph, tmp_path):
