@@ -129,11 +129,54 @@ def test_seed_example_loads_with_its_two_scopes(tmp_path):
     assert len(run_cheapest(planner)) > 0 and planner.solved
 
 
-def test_shipped_seed_files_are_the_seed_document_verbatim():
-    with open(os.path.join(GRAPHS, 'TableAssembly.txt'), encoding='utf-8') as stream:
-        top = stream.read().split()
-    assert top[:3] == ['TableAssembly', '7', 'Table_FinalPose']
-    assert 'basic_connection' in top
-    graph = load_graph(os.path.join(GRAPHS, 'TableAssembly.txt'))
+#: The two files exactly as the seed document (the user's description of the format) gives
+#: them; the package ships them as its example.
+SEED_TOP = """TableAssembly 7 Table_FinalPose
+Plate_initialPose 0
+Plate_assemblyPose 0
+Leg1_initialPose 0
+Leg2_initialPose 0
+Leg1_Plate_connected 0
+Leg2_Plate_connected 0
+Table_FinalPose 0
+h0 1 Plate_assemblyPose 1 -
+Plate_initialPose
+h1 2 Leg1_Plate_connected 1 basic_connection
+Leg1_initialPose
+Plate_assemblyPose
+h2 2 Leg2_Plate_connected 1 basic_connection
+Leg2_initialPose
+Leg1_Plate_connected
+h3 1 Table_FinalPose 1 -
+Leg2_Plate_connected"""
+SEED_LOWER = """ConnectLegPlate 4 Leg_Plate_Connected
+Leg_Plate_Connected 0
+Leg_initialPose 0
+Leg_middlePose 0
+Plate 0
+h1 2 Leg_middlePose 2 -
+Leg_initialPose
+Plate
+h2 2 Leg_Plate_Connected 1 -
+Leg_initialPose
+Plate
+h3 1 Leg_Plate_Connected 1 -
+Leg_middlePose
+h4_human 1 Leg_Plate_Connected 2 -
+Leg_middlePose
+h5_human 2 Leg_Plate_Connected 5 -
+Leg_initialPose
+Plate"""
+
+
+def test_shipped_example_is_the_seed_documents(tmp_path):
+    for name, text in (('TableAssembly.txt', SEED_TOP), ('basic_connection.txt', SEED_LOWER)):
+        with open(os.path.join(GRAPHS, name), encoding='utf-8') as stream:
+            assert stream.read().strip().splitlines() == text.splitlines(), name
+    # And the seed's own text loads the same way from a fresh folder.
+    (tmp_path / 'TableAssembly.txt').write_text(SEED_TOP + '\n')
+    (tmp_path / 'basic_connection.txt').write_text(SEED_LOWER + '\n')
+    graph = load_graph(str(tmp_path / 'TableAssembly.txt'))
     assert [i.name for i in graph.instances] == ['TableAssembly', 'ConnectLegPlate',
                                                  'ConnectLegPlate']
+    assert graph.warnings == ()
