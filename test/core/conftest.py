@@ -1,22 +1,11 @@
-"""Shared helpers of the core tests: graph files written into tmp_path, planner snapshots."""
+"""Fixtures of the core tests (helpers to import live in planner_snapshots.py)."""
 from __future__ import annotations
 
-import os
-import textwrap
 from typing import Callable
 
 import pytest
 
-from andor_planner.planner import Planner
-
-
-def write_file(folder, name: str, text: str) -> str:
-    """Write one graph file (dedented) below folder; return its path."""
-    path = os.path.join(str(folder), name)
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path, 'w', encoding='utf-8') as stream:
-        stream.write(textwrap.dedent(text).lstrip('\n'))
-    return path
+from planner_snapshots import write_file
 
 
 @pytest.fixture
@@ -25,26 +14,3 @@ def write_graph(tmp_path) -> Callable[..., str]:
     def write(name: str, text: str) -> str:
         return write_file(tmp_path, name, text)
     return write
-
-
-def offered(planner: Planner) -> list[tuple[str, str, str, object]]:
-    """The feasible set as (kind, scope, name, cost) tuples, in the planner's order."""
-    return [(item.kind, item.scope, item.name, cost) for item, cost in planner.feasible()]
-
-
-def snapshot(planner: Planner) -> tuple:
-    """Everything a client can observe of a planner state, to compare before/after."""
-    return (offered(planner), planner.remaining_cost, planner.solved, planner.dead_end,
-            planner.dead_end_reason(), [(s.kind, s.scope, s.name, s.cost) for s in
-                                        planner.plan()],
-            planner.assignments(), planner.accepted_count, list(planner.status),
-            all_costs(planner))
-
-
-def all_costs(planner: Planner) -> tuple[list, list, list, list]:
-    """Every cost the planner keeps, through its public queries: the cost to finish each
-    node and arc from below, and the cost of the best solution through each."""
-    g = planner.graph
-    return (list(planner.below), list(planner.arc_below),
-            [planner.node_cost(n.id) for n in g.nodes],
-            [planner.arc_cost(a.id) for a in g.arcs])

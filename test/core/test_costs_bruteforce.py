@@ -21,7 +21,7 @@ import pytest
 from andor_planner.graph import load_graph
 from andor_planner.planner import FEASIBLE, HYPERARC, NODE, OPEN, Planner, SOLVED
 
-from conftest import all_costs, snapshot, write_file
+from planner_snapshots import all_costs, snapshot, write_file
 
 COSTS = ['0', '0', '1', '1', '2', '3', '5', '0.5', '1.5', '2.25']
 #: Graphs whose initial state has more solution trees than this are drawn again.

@@ -16,7 +16,7 @@ from andor_planner.graph import load_graph
 from andor_planner.planner import HYPERARC, NODE, Planner
 from andor_planner.session import Session
 
-from conftest import offered, snapshot
+from planner_snapshots import offered, snapshot
 
 N, H = NODE, HYPERARC
 TOP = 'TableAssembly'
