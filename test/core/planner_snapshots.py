@@ -1,7 +1,8 @@
 """What the core tests compare: graph files written into a folder, planner snapshots.
 
-A module of its own (not conftest.py): test/ros has a conftest too, and only one module can
-be imported under that name.
+A module of its own, and test/core has no conftest.py: test/ros has one, only one module can
+be imported under the name ``conftest``, and ``from conftest import ...`` in either folder
+would then find the other's.
 """
 from __future__ import annotations
 

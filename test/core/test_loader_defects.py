@@ -3,6 +3,7 @@ the format's extensions; exact costs."""
 from __future__ import annotations
 
 from fractions import Fraction
+import functools
 import os
 import re
 
@@ -11,6 +12,8 @@ import pytest
 from andor_planner.graph import check_graph, load_graph
 from andor_planner.planner import HYPERARC, NODE, Planner
 from andor_planner.problems import GraphLoadError
+
+from planner_snapshots import write_file
 
 GOOD = '''\
 G 3 r
@@ -21,6 +24,12 @@ h0 2 r 1 -
 a
 b
 '''
+
+
+@pytest.fixture
+def write_graph(tmp_path):
+    """``write_graph('Name.txt', text)`` writes a graph file into tmp_path."""
+    return functools.partial(write_file, tmp_path)
 
 
 def errors_of(path: str) -> list:

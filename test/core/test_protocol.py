@@ -2,6 +2,7 @@
 its journal. Tests read like a run: load a graph, report items, look at what is offered."""
 from __future__ import annotations
 
+import functools
 import json
 import os
 import random
@@ -16,7 +17,7 @@ from andor_planner.graph import load_graph
 from andor_planner.planner import HYPERARC, NODE, Planner
 from andor_planner.session import Session
 
-from planner_snapshots import offered, snapshot
+from planner_snapshots import offered, snapshot, write_file
 
 N, H = NODE, HYPERARC
 TOP = 'TableAssembly'
@@ -49,6 +50,12 @@ SHARED = '''
     h3 1 b 1 -
     c
 '''
+
+
+@pytest.fixture
+def write_graph(tmp_path):
+    """``write_graph('Name.txt', text)`` writes a graph file into tmp_path."""
+    return functools.partial(write_file, tmp_path)
 
 
 @pytest.fixture
