@@ -19,20 +19,12 @@ from typing import Optional
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.timer import Timer
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
-from .planner_node import ignore_late_interrupts
-
-#: Matches the planner's latched outputs, so the current state arrives on joining.
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+# The planner's own profiles: latched outputs arrive on joining, reports are kept.
+from .planner_node import ignore_late_interrupts, LATCHED_QOS, REPORT_QOS
 
 
 def split_scoped_name(scoped: str) -> tuple[str, str]:

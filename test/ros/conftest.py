@@ -233,11 +233,6 @@ class Spinner:
         self.executor.add_node(node)
         return node
 
-    def remove(self, node: Node) -> None:
-        """Stop spinning a node and destroy it (a planner node going away mid-test)."""
-        self.executor.remove_node(node)
-        node.destroy_node()
-
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(timeout=10)

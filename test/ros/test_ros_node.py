@@ -11,6 +11,7 @@ import os
 
 from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
+from rclpy.parameter import Parameter
 
 from andor_planner.agents import load_agents_file
 from andor_planner.dot import to_dot
@@ -316,18 +317,14 @@ def test_a_broken_start_configuration_lists_every_problem(ros_context, tmp_path)
     broken.write_text('Broken 2 Root\nRoot 0\nLeaf -1\nh1 1 Root 1 -\nNope\n')
     with pytest.raises(PlannerConfigError) as raised:
         PlannerNode(context=ros_context, parameter_overrides=[
-            *_parameters(graph_file=str(broken), lower_leaves='sometimes',
-                         robot_agent='two words')])
+            Parameter('graph_file', value=str(broken)),
+            Parameter('lower_leaves', value='sometimes'),
+            Parameter('robot_agent', value='two words')])
     text = '\n'.join(raised.value.lines)
     assert f'{broken}:3:6: error:' in text
     assert f'{broken}:5:1: error:' in text
     assert "lower_leaves: 'sometimes'" in text
     assert "'two words'" in text
-
-
-def _parameters(**values):
-    from rclpy.parameter import Parameter
-    return [Parameter(k, value=v) for k, v in values.items()]
 
 
 def test_shipped_files_are_found(ros):
