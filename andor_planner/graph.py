@@ -103,13 +103,21 @@ def _candidates(name: str, including_dir: str, top_dir: str) -> list[str]:
 
 class _Loader:
     def __init__(self, top_path: str):
-        self.top_path = os.path.normpath(top_path)
-        self.top_dir = os.path.dirname(os.path.abspath(self.top_path))
+        # Files are keyed by absolute path (so no file is read twice under two names) and
+        # shown relative when the user gave a relative top-level path.
+        self.relative = not os.path.isabs(top_path)
+        self.top_path = os.path.abspath(top_path)
+        self.top_dir = os.path.dirname(self.top_path)
         self.problems: list[Problem] = []
         self.descs: dict[str, Optional[GraphDescription]] = {}
         # (file, arc name) -> resolved lower file
         self.lower_of: dict[tuple[str, str], str] = {}
         self.raw: dict[str, bytes] = {}
+
+    def display(self, path: str) -> str:
+        """A path as messages show it: relative to the current folder when the user gave a
+        relative top-level path, else absolute."""
+        return os.path.relpath(path) if self.relative else path
 
     def read_all(self) -> None:
         todo = [self.top_path]
@@ -117,17 +125,15 @@ class _Loader:
             path = todo.pop()
             if path in self.descs:
                 continue
-            desc, problems = read_graph_file(path)
+            shown = self.display(path)
+            raw: dict[str, bytes] = {}
+            desc, problems = read_graph_file(shown, raw)
             self.problems.extend(problems)
             self.descs[path] = desc
             if desc is None:
                 continue
-            try:
-                with open(path, 'rb') as stream:
-                    self.raw[path] = stream.read()
-            except OSError:  # pragma: no cover - read just succeeded
-                pass
-            including_dir = os.path.dirname(os.path.abspath(path))
+            self.raw[path] = raw[shown]
+            including_dir = os.path.dirname(path)
             for arc in desc.arcs:
                 if arc.lower is None:
                     continue
@@ -136,9 +142,9 @@ class _Loader:
                 if found is None:
                     tok = arc.lower_token
                     self.problems.append(Problem(
-                        ERROR, path, tok.line, tok.column,
+                        ERROR, self.display(path), tok.line, tok.column,
                         f'lower-level graph {arc.lower!r} of hyper-arc {arc.name!r} not '
-                        'found; tried ' + ', '.join(_display(p) for p in tried)
+                        'found; tried ' + ', '.join(self.display(p) for p in tried)
                         + '. Put the file there or write "-" if the arc is not refined'))
                     continue
                 self.lower_of[(path, arc.name)] = found
@@ -191,15 +197,15 @@ class _Loader:
                 continue
             if lower in on_chain:
                 links = [(f[0], f[5]) for f in frames[on_chain[lower]:-1]]
-                chain = ' -> '.join(f'{_display(f)} ({a})' for f, a in links)
+                chain = ' -> '.join(f'{self.display(f)} ({a})' for f, a in links)
                 chain = (chain + ' -> ' if chain else '') + \
-                    f'{_display(path)} ({arc.name}) -> {_display(lower)}'
+                    f'{self.display(path)} ({arc.name}) -> {self.display(lower)}'
                 key = frozenset([f for f, _ in links] + [path, lower])
                 if key not in reported:
                     reported.add(key)
                     tok = arc.lower_token
                     self.problems.append(Problem(
-                        ERROR, path, tok.line, tok.column,
+                        ERROR, self.display(path), tok.line, tok.column,
                         f'lower-level graph {arc.lower!r} includes itself: {chain}; '
                         'a graph cannot be refined by itself'))
                 continue
@@ -209,7 +215,7 @@ class _Loader:
         total = count.get(self.top_path, 0)
         if total > MAX_INSTANCES:
             self.problems.append(Problem(
-                ERROR, self.top_path, 0, 0,
+                ERROR, self.display(self.top_path), 0, 0,
                 f'the hierarchy would have more than {MAX_INSTANCES} graph instances (each '
                 'arc that names a lower graph gets its own instance); refusing to load it'))
         return count
@@ -252,9 +258,9 @@ class _Loader:
                 if lower_best is not None and lower_best != arc.cost:
                     tok = arc.cost_token
                     self.problems.append(Problem(
-                        WARNING, path, tok.line, tok.column,
+                        WARNING, self.display(path), tok.line, tok.column,
                         f'hyper-arc {arc.name!r} has cost {arc.cost_token.text} in the file, '
-                        f'but its lower graph {_display(lower)} costs {_fmt(lower_best)} at '
+                        f'but its lower graph {self.display(lower)} costs {_fmt(lower_best)} at '
                         'best; the lower graph\'s cost is used'))
 
     def build(self) -> TaskGraph:
@@ -294,7 +300,7 @@ class _Loader:
                 arcs.append(HyperArc(arc_id, inst_id, decl.name, parent, children, decl.cost,
                                      None))
             leaves = tuple(n for n in range(first_node, len(nodes)) if not producers[n])
-            instances.append(GraphInstance(inst_id, scope, desc.name, path,
+            instances.append(GraphInstance(inst_id, scope, desc.name, self.display(path),
                                            node_ids[desc.root], upper, depth,
                                            range(first_node, len(nodes)),
                                            range(first_arc, len(arcs)), leaves))
@@ -315,9 +321,9 @@ class _Loader:
         for path in sorted(self.raw):
             digest.update(os.path.relpath(path, self.top_dir).encode() + b'\0')
             digest.update(self.raw[path] + b'\0')
-        graph = TaskGraph(self.top_path, tuple(instances), tuple(nodes), tuple(arcs),
+        graph = TaskGraph(self.display(self.top_path), tuple(instances), tuple(nodes), tuple(arcs),
                           tuple(p for p in self.problems if not p.is_error),
-                          digest.hexdigest(), tuple(sorted(self.raw)))
+                          digest.hexdigest(), tuple(self.display(p) for p in sorted(self.raw)))
         for inst in instances:
             for n in inst.nodes:
                 graph.node_index[(inst.scope, nodes[n].name)] = n
@@ -359,10 +365,6 @@ def static_best_cost(desc: GraphDescription, arc_cost: dict[str, Optional[Cost]]
     return memo[desc.root]
 
 
-def _display(path: str) -> str:
-    return path
-
-
 def _fmt(cost: Cost) -> str:
     """A cost as the file would write it: sums of decimals can be whole (0.5 + 1.5 is 2)."""
     if not isinstance(cost, int) and cost.denominator == 1:
@@ -391,8 +393,9 @@ def check_graph(path: str) -> tuple[Optional[TaskGraph], list[Problem]]:
         return None, _sorted(loader.problems)
     if loader.items.get(loader.top_path, 0) > MAX_ITEMS:
         return None, _sorted(loader.problems + [Problem(
-            ERROR, loader.top_path, 0, 0, f'the hierarchy would hold more than {MAX_ITEMS} '
-            'nodes and hyper-arcs over all instances; refusing to load it')])
+            ERROR, loader.display(loader.top_path), 0, 0,
+            f'the hierarchy would hold more than {MAX_ITEMS} nodes and hyper-arcs over all '
+            'instances; refusing to load it')])
     loader.check_refined_costs()
     graph = loader.build()
     return graph, _sorted(loader.problems)

@@ -21,6 +21,8 @@ from .problems import ERROR, Problem, WARNING
 
 Cost = Union[int, Fraction]
 
+#: The needed-twice warning is checked in files up to this many nodes (memory is quadratic).
+MAX_NODES_SHARED_CHECK = 20_000
 #: Files above this size are refused before reading (a graph of 1000 table legs is 60 KiB).
 MAX_FILE_BYTES = 16 * 1024 * 1024
 
@@ -120,7 +122,9 @@ def tokenize(text: str) -> tuple[list[Token], dict[int, list[int]]]:
     """Split into tokens with 1-based line/column; also index the tokens of each line."""
     tokens: list[Token] = []
     by_line: dict[int, list[int]] = {}
-    for line_no, line in enumerate(text.splitlines(), start=1):
+    # Only \n ends a line (as in an editor); str.splitlines() would also split on form
+    # feeds and other separators and shift every reported line number.
+    for line_no, line in enumerate(text.split('\n'), start=1):
         hash_at = line.find('#')
         if hash_at >= 0:
             line = line[:hash_at]
@@ -483,6 +487,12 @@ def _check_shared_children(desc: GraphDescription, nodes: dict[str, NodeDecl],
     That happens exactly when two children of one arc share a descendant: the top-most
     shared node then has a different consuming arc on each side.
     """
+    if len(desc.nodes) > MAX_NODES_SHARED_CHECK:
+        # Descendant sets are bit sets of every node: quadratic memory on long chains.
+        warning(desc.header_token, f'the file has {len(desc.nodes)} nodes; the check for '
+                                   'nodes needed twice in one solution was skipped (it runs '
+                                   f'up to {MAX_NODES_SHARED_CHECK} nodes per file)')
+        return
     order = {n.name: i for i, n in enumerate(desc.nodes)}
     producers: dict[str, list[ArcDecl]] = {}
     for arc in desc.arcs:
@@ -541,8 +551,10 @@ def parse_graph_text(text: str, path: str) -> tuple[Optional[GraphDescription], 
     return desc, problems
 
 
-def read_graph_file(path: str) -> tuple[Optional[GraphDescription], list[Problem]]:
-    """Read, parse and check one file from disk."""
+def read_graph_file(path: str, raw: Optional[dict[str, bytes]] = None
+                    ) -> tuple[Optional[GraphDescription], list[Problem]]:
+    """Read, parse and check one file from disk. With `raw`, the bytes read are stored
+    there under `path` (the loader hashes them)."""
     import os
     try:
         size = os.path.getsize(path)
@@ -558,6 +570,8 @@ def read_graph_file(path: str) -> tuple[Optional[GraphDescription], list[Problem
                                                      f'{MAX_FILE_BYTES} bytes for a graph file')]
     except OSError as err:
         return None, [Problem(ERROR, path, 0, 0, f'cannot read the file: {err.strerror}')]
+    if raw is not None:
+        raw[path] = data
     if data.startswith(b'\xef\xbb\xbf'):
         data = data[3:]     # a UTF-8 byte order mark (Windows editors) is not text
     try:
