@@ -128,6 +128,7 @@ class Planner:
         self._arc_instance = tuple(a.instance for a in g.arcs)
         self._refined = tuple(a.lower is not None for a in g.arcs)
         self._active: dict[int, bool] = {}   # instance -> active, valid for one revision
+        self._names: dict[str, tuple[str, ...]] = {}   # kind -> sorted names, for hints
         self.reset()
 
     # ------------------------------------------------------------------------------------
@@ -420,9 +421,9 @@ class Planner:
                 return found
             scopes = [i.scope for i in g.instances]
             if scope not in scopes:
-                return f'unknown graph scope {scope!r}' + _suggest(scope, scopes)
+                return f'unknown graph scope {scope!r}' + _suggest(scope, sorted(scopes))
             return f'unknown {what} {name!r} in graph {scope}' + _suggest(
-                name, [k[1] for k in index if k[0] == scope])
+                name, self._sorted_names(kind))
         candidates = by_name.get(name, [])
         offered = self.node_offered if kind == NODE else self.arc_offered
         live = [i for i in candidates if offered(i)]
@@ -446,7 +447,14 @@ class Planner:
             return (f'unknown {what} {name!r}: there is a '
                     f'{"hyper-arc" if kind == NODE else "node"} of that name; report it on '
                     f'{topic}')
-        return f'unknown {what} {name!r}' + _suggest(name, list(by_name))
+        return f'unknown {what} {name!r}' + _suggest(name, self._sorted_names(kind))
+
+    def _sorted_names(self, kind: str) -> tuple[str, ...]:
+        names = self._names.get(kind)
+        if names is None:
+            by_name = self.graph.nodes_by_name if kind == NODE else self.graph.arcs_by_name
+            names = self._names[kind] = tuple(sorted(by_name))
+        return names
 
     # ------------------------------------------------------------------------------------
     # reports
@@ -803,7 +811,22 @@ class Planner:
         self._dirty_arcs = set()
 
 
-def _suggest(name: str, known: list[str]) -> str:
+#: "Did you mean" compares with this many names on each side of the unknown one in sorted
+#: order (typos late in a name keep its prefix), so even a flood of unknown names on a big
+#: graph gets each rejection in well under a millisecond.
+SUGGESTION_WINDOW = 12
+
+
+def _suggest(name: str, known: Union[list[str], tuple[str, ...]]) -> str:
+    """`known` must be sorted."""
+    import bisect
     import difflib
-    close = difflib.get_close_matches(name, known, n=3)
+    if len(name) > 100 or not known:
+        return ''
+    at = bisect.bisect_left(known, name)
+    near = list(known[max(0, at - SUGGESTION_WINDOW):at + SUGGESTION_WINDOW])
+    if len(known) > 2 * SUGGESTION_WINDOW:
+        # Also names of the same length near the start: a typo in the first letters.
+        near += [k for k in known[:SUGGESTION_WINDOW * 4] if len(k) == len(name)]
+    close = difflib.get_close_matches(name, dict.fromkeys(near), n=3)
     return ('; did you mean ' + ' or '.join(repr(c) for c in close) + '?') if close else ''
