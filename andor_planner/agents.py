@@ -32,7 +32,7 @@ class AgentConfig:
     """How hyper-arcs are given to agents."""
 
     human_suffix: str = '_human'
-    human: str = 'human'
+    human: Optional[str] = 'human'       # None: no human in this cell
     default: str = 'robot'
     extra_agents: tuple[str, ...] = ()
     assign: dict[str, str] = field(default_factory=dict)
@@ -41,7 +41,7 @@ class AgentConfig:
     def agents(self) -> tuple[str, ...]:
         """Every agent name, in a stable order: the default, the human, then the others."""
         names = [self.default, self.human, *self.extra_agents, *self.assign.values()]
-        return tuple(dict.fromkeys(names))
+        return tuple(n for n in dict.fromkeys(names) if n is not None)
 
     def agent_of(self, graph: TaskGraph, arc: int) -> str:
         """The agent of one hyper-arc of a loaded graph."""
@@ -50,7 +50,7 @@ class AgentConfig:
         for key in (f'{inst.scope}:{a.name}', f'{inst.name}:{a.name}', a.name):
             if key in self.assign:
                 return self.assign[key]
-        if self.human_suffix and a.name.endswith(self.human_suffix):
+        if self.human and self.human_suffix and a.name.endswith(self.human_suffix):
             return self.human
         return self.default
 
@@ -94,10 +94,17 @@ def agent_config_from_dict(data: object, where: str = 'agents file',
     suffix = human_suffix if human_suffix is not None else data.get('human_suffix', '_human')
     if not isinstance(suffix, str):
         raise AgentsFileError(f'{where}: "human_suffix" must be a string')
+    human_name = human or data.get('human')
+    if human_name is None:
+        # A file that lists its agents without the human has no human: `_human` arcs then
+        # go to the default agent like any other.
+        human_name = None if agents and 'human' not in agents else 'human'
+    default_name = default or data.get('default') or (
+        agents[0] if agents and 'robot' not in agents else 'robot')
     config = AgentConfig(
         human_suffix=suffix,
-        human=_check_agent(human or data.get('human', 'human'), where),
-        default=_check_agent(default or data.get('default', 'robot'), where),
+        human=None if human_name is None else _check_agent(human_name, where),
+        default=_check_agent(default_name, where),
         extra_agents=tuple(agents),
         assign=assign,
     )

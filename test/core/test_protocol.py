@@ -515,6 +515,18 @@ assign:
     assert config.unknown_assignments(g) == []
 
 
+def test_agents_file_of_robots_only_has_no_human(tmp_path, table2):
+    path = tmp_path / 'robots.yaml'
+    path.write_text('agents: [left_arm, right_arm]\nassign:\n  h0: right_arm\n')
+    config = load_agents_file(str(path))
+    assert config.agents == ('left_arm', 'right_arm')
+    planner = Planner(table2, config)
+    # With no human in the cell, the `_human` arcs are the default agent's like any other.
+    assert planner.arc_agent[table2.arc_index[(LEG1, 'h5_human')]] == 'left_arm'
+    assert planner.arc_agent[table2.arc_index[(TOP, 'h0')]] == 'right_arm'
+    assert set(planner.assignments()) == {'left_arm', 'right_arm'}
+
+
 def test_agents_file_errors(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('agents: [left_arm]\nassign:\n  h0: right_arm\n')
