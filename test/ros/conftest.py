@@ -1,18 +1,15 @@
-"""Helpers of the ROS tests: real rclpy over real Fast DDS, kept inside this process.
+"""Set-up of the ROS tests: real rclpy over real Fast DDS, kept inside this process.
 
-The environment is set here, before any test imports rclpy: discovery OFF for in-process
+The environment is set here, before any context is initialised: discovery OFF for in-process
 tests (nothing leaves the process) and a ROS domain of this test process's own, so two test
-runs on one machine never hear each other. Subprocess tests get LOCALHOST and a domain each.
+runs on one machine never hear each other. Subprocess tests get LOCALHOST and a domain each
+(see ros_harness.subprocess_domain). The helpers themselves are in ros_harness.py.
 """
 from __future__ import annotations
 
-import itertools
-import json
 import os
 import tempfile
-import threading
-import time
-from typing import Callable, Iterator, Optional
+from typing import Iterator
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
 IN_PROCESS_DOMAIN = 1 + os.getpid() % 100
@@ -22,221 +19,8 @@ os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='andor_ros_log_'))
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
-from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
 
-from andor_planner.documents import (assignments_document, dumps, event_document,  # noqa: E402
-                                     feasible_document, plan_document, scoped_name)
-from andor_planner.planner import HYPERARC, NODE  # noqa: E402
-from andor_planner.planner_node import (LATCHED_QOS, PlannerNode, REPORT_QOS)  # noqa: E402
-from andor_planner.session import Session  # noqa: E402
-
-#: Generous: discovery has been seen to take 2.5 s between processes on a loaded machine.
-TIMEOUT = 20.0
-PLANNER = '/andor_planner'
-_domains = itertools.count()
-
-
-def subprocess_domain() -> int:
-    """A ROS domain for one subprocess test, distinct from the in-process one."""
-    return 101 + (os.getpid() + next(_domains)) % 100
-
-
-def as_json(doc: dict) -> dict:
-    """A document as a subscriber sees it (through the same JSON encoding)."""
-    return json.loads(dumps(doc))
-
-
-class Probe(Node):
-    """A client of the planner node: sends reports, records what the planner publishes."""
-
-    def __init__(self, name: str, agents: tuple[str, ...] = ('robot', 'human'),
-                 planner: str = PLANNER, **kwargs):
-        super().__init__(name, **kwargs)
-        self.planner = planner
-        self.changed = threading.Condition()
-        self.feasible: Optional[dict] = None
-        self.feasible_count = 0
-        self.assignments: Optional[dict] = None
-        self.events: list[dict] = []
-        self.next_action: dict[str, Optional[str]] = dict.fromkeys(agents)
-        self.next_action_history: dict[str, list[str]] = {a: [] for a in agents}
-        self.dot: Optional[str] = None
-        self.diagnostics: Optional[DiagnosticArray] = None
-        history = LATCHED_QOS
-        self.create_subscription(String, f'{planner}/feasible', self._on_feasible, history)
-        self.create_subscription(String, f'{planner}/assignments',
-                                 self._recorder('assignments', json.loads), history)
-        self.create_subscription(String, f'{planner}/graph_dot',
-                                 self._recorder('dot', str), history)
-        self.create_subscription(String, f'{planner}/events', self._on_event, 100)
-        self.create_subscription(DiagnosticArray, '/diagnostics',
-                                 self._recorder('diagnostics', None), 10)
-        for agent in agents:
-            self.create_subscription(String, f'{planner}/{agent}/next_action',
-                                     lambda msg, agent=agent: self._on_next(agent, msg),
-                                     history)
-        self.publishers_by_kind = {
-            NODE: self.create_publisher(String, f'{planner}/solved_nodes', REPORT_QOS),
-            HYPERARC: self.create_publisher(String, f'{planner}/solved_hyperarcs',
-                                            REPORT_QOS),
-        }
-        self.triggers = {name: self.create_client(Trigger, f'{planner}/{name}')
-                         for name in ('get_plan', 'undo', 'reset')}
-        self._set_parameters = self.create_client(SetParameters,
-                                                  f'{planner}/set_parameters')
-        self._get_parameters = self.create_client(GetParameters,
-                                                  f'{planner}/get_parameters')
-
-    # recording -----------------------------------------------------------------------
-    def _notify(self, change: Callable[[], None]) -> None:
-        with self.changed:
-            change()
-            self.changed.notify_all()
-
-    def _recorder(self, attribute: str, decode):
-        def record(msg) -> None:
-            value = msg if decode is None else decode(msg.data)
-            self._notify(lambda: setattr(self, attribute, value))
-        return record
-
-    def _on_feasible(self, msg: String) -> None:
-        def change() -> None:
-            self.feasible = json.loads(msg.data)
-            self.feasible_count += 1
-        self._notify(change)
-
-    def _on_event(self, msg: String) -> None:
-        self._notify(lambda: self.events.append(json.loads(msg.data)))
-
-    def _on_next(self, agent: str, msg: String) -> None:
-        def change() -> None:
-            self.next_action[agent] = msg.data
-            self.next_action_history[agent].append(msg.data)
-        self._notify(change)
-
-    def wait_for(self, condition: Callable[[], bool], what: str,
-                 timeout: float = TIMEOUT) -> None:
-        """Wait until condition() holds (checked on every message), else fail the test."""
-        deadline = time.monotonic() + timeout
-        with self.changed:
-            while not condition():
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    raise AssertionError(f'timed out after {timeout} s waiting for {what}; '
-                                         f'last feasible: {self.feasible}')
-                self.changed.wait(min(remaining, 0.5))
-
-    # talking to the planner ------------------------------------------------------------
-    def wait_connected(self) -> None:
-        """Wait until the planner hears our reports and answers our services."""
-        self.wait_for(lambda: all(p.get_subscription_count() > 0
-                                  for p in self.publishers_by_kind.values())
-                      and self.count_publishers(f'{self.planner}/events') > 0
-                      and self.feasible is not None, 'the planner node')
-        for client in (*self.triggers.values(), self._set_parameters):
-            assert client.wait_for_service(timeout_sec=TIMEOUT), client.srv_name
-
-    def send(self, kind: str, payload: str) -> None:
-        self.publishers_by_kind[kind].publish(String(data=payload))
-
-    def send_and_wait_event(self, kind: str, payload: str) -> dict:
-        """Send one single-item report and return the event the planner answered with."""
-        before = len(self.events)
-        self.send(kind, payload)
-        self.wait_for(lambda: len(self.events) > before, f'the event for {payload!r}')
-        return self.events[before]
-
-    def call(self, service: str) -> Trigger.Response:
-        response = self.triggers[service].call(Trigger.Request(), timeout_sec=TIMEOUT)
-        assert response is not None, f'{service} did not answer'
-        return response
-
-    def set_planner_parameter(self, name: str, value) -> 'SetParameters.Response':
-        request = SetParameters.Request(parameters=[Parameter(name, value=value)
-                                                    .to_parameter_msg()])
-        response = self._set_parameters.call(request, timeout_sec=TIMEOUT)
-        assert response is not None, 'set_parameters did not answer'
-        return response.results[0]
-
-    def planner_parameter(self, name: str):
-        response = self._get_parameters.call(GetParameters.Request(names=[name]),
-                                             timeout_sec=TIMEOUT)
-        assert response is not None, 'get_parameters did not answer'
-        return parameter_value_to_python(response.values[0])
-
-
-class ExpectedState:
-    """The core's own answer, computed by a parallel Session fed the same reports."""
-
-    def __init__(self, session: Session):
-        self.session = session
-
-    @property
-    def planner(self):
-        return self.session.planner
-
-    def feasible(self) -> dict:
-        return as_json(feasible_document(self.planner))
-
-    def assignments(self) -> dict:
-        return as_json(assignments_document(self.planner))
-
-    def plan(self) -> dict:
-        return as_json(plan_document(self.planner))
-
-    def next_actions(self) -> dict[str, str]:
-        return {agent: '' if arc is None else scoped_name(self.planner.arc_item(arc))
-                for agent, arc in self.planner.assignments().items()}
-
-    def event(self, outcome, source: str) -> dict:
-        return as_json(event_document(outcome, self.planner.revision, source))
-
-
-def assert_probe_matches(probe: Probe, expected: ExpectedState, what: str) -> None:
-    """Wait until everything latched equals the core's answer, then check it field by
-    field (a clear diff when it never does)."""
-    want_feasible = expected.feasible()
-    want_assignments = expected.assignments()
-    want_next = expected.next_actions()
-    try:
-        probe.wait_for(lambda: probe.feasible == want_feasible
-                       and probe.assignments == want_assignments
-                       and all(probe.next_action.get(a) == v for a, v in want_next.items()),
-                       what)
-    except AssertionError:
-        assert probe.feasible == want_feasible, what
-        assert probe.assignments == want_assignments, what
-        assert {a: probe.next_action.get(a) for a in want_next} == want_next, what
-        raise
-
-
-class Spinner:
-    """One executor spinning the nodes of a test in a background thread."""
-
-    def __init__(self, context: Context):
-        self.executor = SingleThreadedExecutor(context=context)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set() and self.executor.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def add(self, node: Node) -> Node:
-        self.executor.add_node(node)
-        return node
-
-    def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=10)
-        self.executor.shutdown(timeout_sec=5)
+from ros_harness import PlannerUnderTest  # noqa: E402
 
 
 @pytest.fixture(scope='session')
@@ -246,35 +30,6 @@ def ros_context() -> Iterator[Context]:
     rclpy.init(context=context)
     yield context
     rclpy.try_shutdown(context=context)
-
-
-_probe_names = itertools.count()
-
-
-class PlannerUnderTest:
-    """Starts planner nodes and probes in the shared context, and cleans them up."""
-
-    def __init__(self, context: Context):
-        self.context = context
-        self.spinner = Spinner(context)
-        self._nodes: list[Node] = []
-
-    def planner(self, **parameters) -> PlannerNode:
-        node = PlannerNode(context=self.context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in parameters.items()])
-        self._nodes.append(self.spinner.add(node))
-        return node
-
-    def probe(self, agents: tuple[str, ...] = ('robot', 'human')) -> Probe:
-        probe = Probe(f'probe_{next(_probe_names)}', agents, context=self.context)
-        self._nodes.append(self.spinner.add(probe))
-        probe.wait_connected()
-        return probe
-
-    def close(self) -> None:
-        self.spinner.stop()
-        for node in reversed(self._nodes):
-            node.destroy_node()
 
 
 @pytest.fixture

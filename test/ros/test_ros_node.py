@@ -22,7 +22,7 @@ from andor_planner.planner_node import PlannerConfigError, PlannerNode
 from andor_planner.session import Session
 from andor_planner.share import default_graph_path
 
-from conftest import assert_probe_matches, ExpectedState, Probe
+from ros_harness import assert_probe_matches, ExpectedState, Probe
 
 SEED = default_graph_path()
 SOURCE = {NODE: 'solved_nodes', HYPERARC: 'solved_hyperarcs'}

@@ -27,7 +27,7 @@ from andor_planner.graph import load_graph
 from andor_planner.session import Session
 from andor_planner.share import default_graph_path
 
-from conftest import ExpectedState, Probe, Spinner, subprocess_domain, TIMEOUT
+from ros_harness import ExpectedState, Probe, Spinner, subprocess_domain, TIMEOUT
 
 SOURCE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(andor_planner.__file__)))
 SIGNAL_TIMEOUT = 20.0
