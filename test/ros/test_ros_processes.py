@@ -180,24 +180,36 @@ def _installed_distribution() -> Optional[importlib.metadata.Distribution]:
     return found[0]
 
 
-def test_what_ros2_run_needs(processes, tmp_path, monkeypatch):
-    if _installed_distribution() is None:
-        pytest.skip('andor_planner is not installed non-editable into sys.prefix '
-                    f'({sys.prefix}); run `pip install .` (scripts/setup_venv.sh does)')
+def _install_prefix() -> Optional[str]:
+    """Where `ros2 run` finds andor_planner: the ament index of this environment (colcon's
+    install/ once setup.bash is sourced), else sys.prefix after `pip install .`."""
     from ament_index_python.packages import get_package_prefix
-    monkeypatch.setenv('AMENT_PREFIX_PATH', sys.prefix)
-    assert get_package_prefix('andor_planner') == sys.prefix
+    with contextlib.suppress(LookupError, OSError):   # not indexed, AMENT_PREFIX_PATH unset
+        return get_package_prefix('andor_planner')
+    return sys.prefix if _installed_distribution() is not None else None
+
+
+def test_what_ros2_run_needs(processes, tmp_path, monkeypatch):
+    prefix = _install_prefix()
+    if prefix is None:
+        pytest.skip('andor_planner is neither in the ament index nor installed non-editable '
+                    f'into sys.prefix ({sys.prefix}); run `pip install .` (scripts/'
+                    'setup_venv.sh does) or `colcon build` and source install/setup.bash')
+    from ament_index_python.packages import get_package_prefix
+    ament_prefix_path = os.environ.get('AMENT_PREFIX_PATH') or prefix
+    monkeypatch.setenv('AMENT_PREFIX_PATH', ament_prefix_path)
+    assert get_package_prefix('andor_planner') == prefix
     for name in ('planner_node', 'example_executor'):
-        wrapper = os.path.join(sys.prefix, 'lib', 'andor_planner', name)
+        wrapper = os.path.join(prefix, 'lib', 'andor_planner', name)
         assert os.path.isfile(wrapper) and os.access(wrapper, os.X_OK), wrapper
 
     domain = subprocess_domain()
     env = ros_environment(tmp_path, domain, run_source=False)
-    env['AMENT_PREFIX_PATH'] = sys.prefix
+    env['AMENT_PREFIX_PATH'] = ament_prefix_path
     namespace = unique_namespace()
     # What `ros2 run andor_planner planner_node --ros-args ...` executes.
     node = processes.start('planner_node', [
-        os.path.join(sys.prefix, 'lib', 'andor_planner', 'planner_node'),
+        os.path.join(prefix, 'lib', 'andor_planner', 'planner_node'),
         '--ros-args', '-r', f'__ns:={namespace}'], env)
     with localhost_probe(domain, namespace) as probe:
         probe.wait_for(lambda: probe.feasible is not None, 'the installed node',
