@@ -407,17 +407,18 @@ class PlannerNode(Node):
 
     def _on_undo(self, request: Trigger.Request,
                  response: Trigger.Response) -> Trigger.Response:
-        return self._change_service('undo', self._session.undo, response)
+        return self._change_service('undo', response)
 
     def _on_reset(self, request: Trigger.Request,
                   response: Trigger.Response) -> Trigger.Response:
-        return self._change_service('reset', self._session.reset, response)
+        return self._change_service('reset', response)
 
-    def _change_service(self, name: str, change, response: Trigger.Response
-                        ) -> Trigger.Response:
+    def _change_service(self, name: str, response: Trigger.Response) -> Trigger.Response:
+        """Undo or reset: the session's method of that name, under the lock (the session
+        is looked up there, as a graph switch replaces it)."""
         response.success, response.message = False, 'internal error; see the node log'
         with self._guarded(name), self._lock:
-            outcome = change()
+            outcome = getattr(self._session, name)()
             self._publish_state()
             self._publish_events([outcome], name)
             response.success = outcome.accepted
@@ -429,16 +430,11 @@ class PlannerNode(Node):
     # parameters at run time
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Refuse a change before it is applied; a new graph_file is loaded here (it has no
-        side effects) and kept for `_apply_parameters`."""
+        side effects) and kept for `_apply_parameters`. Types, ranges and read-only were
+        checked by rclpy against the descriptors before this is called."""
         staged = None
         for parameter in parameters:
-            if parameter.name == 'lower_leaves' and parameter.value not in LOWER_LEAVES_MODES:
-                return SetParametersResult(successful=False, reason='lower_leaves must be '
-                                           'one of ' + ', '.join(LOWER_LEAVES_MODES))
             if parameter.name == 'graph_file':
-                if parameter.type_ != Parameter.Type.STRING:
-                    return SetParametersResult(successful=False,
-                                               reason='graph_file must be a string')
                 try:
                     staged = (parameter.value, load_task_graph(parameter.value))
                 except PlannerConfigError as err:
@@ -471,8 +467,8 @@ class PlannerNode(Node):
         # The old session lets go of the journal first, so the new one can judge it. The
         # new planner counts revisions from the start: publish whatever its number.
         self._session.close()
-        self._loaded = loaded
         self._session = self._open_session(loaded)
+        self._loaded = loaded
         self.get_logger().info('switched graph')
         self._log_start()
         self._publish_state(force=True)
