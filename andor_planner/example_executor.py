@@ -39,7 +39,7 @@ class ExampleExecutor(Node):
 
     Subscriptions: ``<planner>/<agent>/next_action`` for each agent and, with confirm_states,
     ``<planner>/feasible`` (both latched). Publishers: ``<planner>/solved_hyperarcs`` and
-    ``<planner>/solved_nodes`` (reliable, keep-last 1000).
+    ``<planner>/solved_nodes`` (the planner node's report QoS).
     """
 
     def __init__(self, agents: list[str], delay: float, planner: str = '/andor_planner',
