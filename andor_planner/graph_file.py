@@ -370,6 +370,14 @@ def check_description(desc: GraphDescription, problems: list[Problem]) -> None:
     def warning(token: Token, message: str) -> None:
         problems.append(Problem(WARNING, desc.path, token.line, token.column, message))
 
+    # ':' separates the parts of a scope (TableAssembly:h1:ConnectLegPlate) and of the
+    # scope:name form next_action carries; a name holding one could not be told apart.
+    named = [(desc.header_token, 'graph')] + [(n.token, 'node') for n in desc.nodes] + [
+        (a.token, 'hyper-arc') for a in desc.arcs]
+    for token, what in named:
+        if ':' in token.text:
+            error(token, f'{what} name {token.text!r} contains ":", which separates graph '
+                         'scopes; use another character such as "_"')
     first_node: dict[str, NodeDecl] = {}
     for node in desc.nodes:
         if node.name in first_node:

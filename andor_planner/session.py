@@ -33,6 +33,7 @@ class Session:
         self.replayed = 0
         self._log = log or (lambda message: None)
         self._journal: Optional[JournalWriter] = None
+        self._closed = False
         if self.journal_file:
             self._open_journal()
 
@@ -59,6 +60,8 @@ class Session:
 
     def report(self, kind: str, name: str, scope: Optional[str] = None,
                agent: Optional[str] = None) -> Outcome:
+        if self.closed:
+            return Outcome(False, kind, name, scope, 'refused: the session is closed', agent)
         if self.journal_error:
             return Outcome(False, kind, name, scope, 'refused: the journal cannot be '
                            f'written ({self.journal_error}); progress would be lost', agent)
@@ -73,6 +76,8 @@ class Session:
         return outcome
 
     def undo(self) -> Outcome:
+        if self.closed:
+            return Outcome(False, 'undo', '', None, 'refused: the session is closed')
         if self.journal_error:
             return Outcome(False, 'undo', '', None, 'refused: the journal cannot be written '
                            f'({self.journal_error})')
@@ -85,6 +90,8 @@ class Session:
         return self.planner.undo()
 
     def reset(self) -> Outcome:
+        if self.closed:
+            return Outcome(False, 'reset', '', None, 'refused: the session is closed')
         if self.journal_error:
             return Outcome(False, 'reset', '', None, 'refused: the journal cannot be written '
                            f'({self.journal_error})')
@@ -94,7 +101,13 @@ class Session:
         self.planner.reset()
         return Outcome(True, 'reset', '', None, 'back to the initial state')
 
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
     def close(self) -> None:
+        """Let go of the journal; every later report, undo or reset is refused."""
+        self._closed = True
         if self._journal is not None:
             self._journal.close()
             self._journal = None

@@ -153,6 +153,14 @@ def test_undeclared_child(write_graph):
     assert "child 'bee'" in e.message and 'not a declared node' in e.message
 
 
+def test_colon_in_a_name_is_refused(write_graph):
+    # ':' separates scopes (G:h0:Lower) and next_action's scope:name.
+    path = write_graph('G.txt', GOOD.replace('h0 2 r 1 -', 'h:0 2 r 1 -'))
+    e = the_error(path)
+    at(e, path, 5, 1)
+    assert "hyper-arc name 'h:0'" in e.message and 'separates graph scopes' in e.message
+
+
 def test_duplicate_node(write_graph):
     path = write_graph('G.txt', '''
         G 3 r

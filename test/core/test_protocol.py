@@ -527,6 +527,16 @@ def test_agents_file_of_robots_only_has_no_human(tmp_path, table2):
     assert set(planner.assignments()) == {'left_arm', 'right_arm'}
 
 
+def test_a_closed_session_refuses_everything(tmp_path, table2):
+    session = Session(table2, journal_file=str(tmp_path / 'j.jsonl'))
+    session.close()
+    before = snapshot(session.planner)
+    for outcome in session.submit(NODE, 'Plate_initialPose') + [session.undo(),
+                                                                session.reset()]:
+        assert not outcome.accepted and 'closed' in outcome.reason
+    assert snapshot(session.planner) == before
+
+
 def test_agents_file_errors(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('agents: [left_arm]\nassign:\n  h0: right_arm\n')
