@@ -17,30 +17,40 @@ def _arc(name: str, parent: str, cost: int, children: list[str], lower: str = '-
     return '\n'.join([f'{name} {len(children)} {parent} {cost} {lower}', *children])
 
 
-def flat_table(legs: int) -> str:
-    """The flat N-leg table (file names and node names as in the reference's data)."""
+def _table(legs: int, leg_nodes: list[str], leg_arcs, final_arc: str) -> str:
+    """The parts both tables share: the plate, the legs one after the other, the final arc.
+
+    ``leg_arcs(i, base)`` gives the arcs that connect leg i to ``base``, what was built so
+    far (the plate for leg 1, ``Leg<i-1>_Plate_connected`` after that).
+    """
     if legs < 1:
         raise ValueError('a table needs at least one leg')
     nodes = ['Plate_initPose', 'Plate_assemblyPose']
-    nodes += [f'Leg{i}_T' for i in range(1, legs + 1)]
-    nodes += [f'Leg{i}_middlePose' for i in range(1, legs + 1)]
-    nodes += [f'Leg{i}_Plate_connected' for i in range(1, legs + 1)]
+    nodes += [f'Leg{i}_{what}' for what in leg_nodes for i in range(1, legs + 1)]
     nodes.append('Table_FinalPose')
     lines = [f'TableAssembly {len(nodes)} Table_FinalPose']
     lines += [f'{n} 0' for n in nodes]
     lines.append(_arc('h0', 'Plate_assemblyPose', 1, ['Plate_initPose']))
     for i in range(1, legs + 1):
         base = 'Plate_assemblyPose' if i == 1 else f'Leg{i - 1}_Plate_connected'
+        lines.extend(leg_arcs(i, base))
+    lines.append(_arc(final_arc, 'Table_FinalPose', 1, [f'Leg{legs}_Plate_connected']))
+    return '\n'.join(lines) + '\n'
+
+
+def flat_table(legs: int) -> str:
+    """The flat N-leg table (file names and node names as in the reference's data)."""
+    def four_ways(i: int, base: str) -> list[str]:
         leg, middle, done = f'Leg{i}_T', f'Leg{i}_middlePose', f'Leg{i}_Plate_connected'
         k = 5 * (i - 1)
-        lines.append(_arc(f'h{k + 1}', middle, 2, [leg, base]))
-        lines.append(_arc(f'h{k + 2}', done, 1, [leg, base]))
-        lines.append(_arc(f'h{k + 3}', done, 1, [middle]))
-        lines.append(_arc(f'h{k + 4}_human', done, 2, [middle]))
-        lines.append(_arc(f'h{k + 5}_human', done, 5, [leg, base]))
-    lines.append(_arc(f'h{max(31, 5 * legs + 1)}', 'Table_FinalPose', 1,
-                      [f'Leg{legs}_Plate_connected']))
-    return '\n'.join(lines) + '\n'
+        return [_arc(f'h{k + 1}', middle, 2, [leg, base]),
+                _arc(f'h{k + 2}', done, 1, [leg, base]),
+                _arc(f'h{k + 3}', done, 1, [middle]),
+                _arc(f'h{k + 4}_human', done, 2, [middle]),
+                _arc(f'h{k + 5}_human', done, 5, [leg, base])]
+
+    return _table(legs, ['T', 'middlePose', 'Plate_connected'], four_ways,
+                  f'h{max(31, 5 * legs + 1)}')
 
 
 def connection_graph() -> str:
@@ -57,22 +67,11 @@ def connection_graph() -> str:
 
 def hierarchical_table(legs: int) -> str:
     """The top graph of the hierarchical N-leg table (refined by `connection_graph`)."""
-    if legs < 1:
-        raise ValueError('a table needs at least one leg')
-    nodes = ['Plate_initPose', 'Plate_assemblyPose']
-    nodes += [f'Leg{i}_T' for i in range(1, legs + 1)]
-    nodes += [f'Leg{i}_Plate_connected' for i in range(1, legs + 1)]
-    nodes.append('Table_FinalPose')
-    lines = [f'TableAssembly {len(nodes)} Table_FinalPose']
-    lines += [f'{n} 0' for n in nodes]
-    lines.append(_arc('h0', 'Plate_assemblyPose', 1, ['Plate_initPose']))
-    for i in range(1, legs + 1):
-        base = 'Plate_assemblyPose' if i == 1 else f'Leg{i - 1}_Plate_connected'
-        lines.append(_arc(f'h{i}', f'Leg{i}_Plate_connected', 1, [f'Leg{i}_T', base],
-                          'basic_connection'))
-    lines.append(_arc(f'h{max(21, legs + 1)}', 'Table_FinalPose', 1,
-                      [f'Leg{legs}_Plate_connected']))
-    return '\n'.join(lines) + '\n'
+    def refined(i: int, base: str) -> list[str]:
+        return [_arc(f'h{i}', f'Leg{i}_Plate_connected', 1, [f'Leg{i}_T', base],
+                     'basic_connection')]
+
+    return _table(legs, ['T', 'Plate_connected'], refined, f'h{max(21, legs + 1)}')
 
 
 def write_table(directory: str, legs: int, hierarchical: bool = False) -> str:

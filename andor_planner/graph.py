@@ -11,7 +11,8 @@ import hashlib
 import os
 from typing import Optional
 
-from .graph_file import ArcDecl, Cost, GraphDescription, read_graph_file
+from .graph_file import (ArcDecl, bottom_up, Cost, GraphDescription, producers_by_parent,
+                         read_graph_file)
 from .problems import ERROR, GraphLoadError, Problem, WARNING
 
 #: Loading refuses hierarchies above these sizes (include chains can multiply instances).
@@ -337,31 +338,20 @@ class _Loader:
 def static_best_cost(desc: GraphDescription, arc_cost: dict[str, Optional[Cost]]
                      ) -> Optional[Cost]:
     """Least cost of a solution of one (clean) file from its initial state."""
-    producers: dict[str, list[ArcDecl]] = {}
-    for arc in desc.arcs:
-        producers.setdefault(arc.parent, []).append(arc)
+    producers = producers_by_parent(desc)
     cost = {n.name: n.cost for n in desc.nodes}
     memo: dict[str, Optional[Cost]] = {}
-    stack = [desc.root]
-    while stack:
-        top = stack[-1]
-        if top in memo:
-            stack.pop()
-            continue
-        pending = [c for a in producers.get(top, ()) for c in a.children if c not in memo]
-        if pending:
-            stack.extend(pending)
+    for top in bottom_up(desc.root, producers):
+        makers = producers.get(top)
+        if not makers:
+            memo[top] = cost[top]
             continue
         options = []
-        for a in producers.get(top, ()):
+        for a in makers:
             parts = [arc_cost.get(a.name)] + [memo[c] for c in a.children]
             if all(p is not None for p in parts):
                 options.append(sum(parts))
-        if not producers.get(top):
-            memo[top] = cost[top]
-        else:
-            memo[top] = cost[top] + min(options) if options else None
-        stack.pop()
+        memo[top] = cost[top] + min(options) if options else None
     return memo[desc.root]
 
 

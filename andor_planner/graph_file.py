@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 import re
-from typing import NamedTuple, Optional, Union
+from typing import Container, Iterator, NamedTuple, Optional, Union
 
 from .problems import ERROR, Problem, WARNING
 
@@ -419,6 +419,35 @@ def check_description(desc: GraphDescription, problems: list[Problem]) -> None:
     _check_shared_children(desc, first_node, warning)
 
 
+def producers_by_parent(desc: GraphDescription) -> dict[str, list[ArcDecl]]:
+    """Node name -> the arcs that produce it, in file order."""
+    producers: dict[str, list[ArcDecl]] = {}
+    for arc in desc.arcs:
+        producers.setdefault(arc.parent, []).append(arc)
+    return producers
+
+
+def bottom_up(start: str, producers: dict[str, list[ArcDecl]],
+              done: Container[str] = ()) -> Iterator[str]:
+    """Nodes from start down (skipping those in `done`), each after all the children of its
+    producers. Iterative: the file is acyclic here, but may be thousands of levels deep."""
+    emitted: set[str] = set()
+    stack = [start]
+    while stack:
+        top = stack[-1]
+        if top in done or top in emitted:
+            stack.pop()
+            continue
+        pending = [c for a in producers.get(top, ()) for c in a.children
+                   if c not in done and c not in emitted]
+        if pending:
+            stack.extend(pending)
+            continue
+        stack.pop()
+        emitted.add(top)
+        yield top
+
+
 def _hint(name: str, known: dict) -> str:
     import difflib
     close = difflib.get_close_matches(name, list(known), n=1)
@@ -427,9 +456,7 @@ def _hint(name: str, known: dict) -> str:
 
 def _check_cycles(desc: GraphDescription, error) -> None:
     """Report each cycle once, printed node -> arc -> node, at the first arc on it."""
-    producers: dict[str, list[ArcDecl]] = {}
-    for arc in desc.arcs:
-        producers.setdefault(arc.parent, []).append(arc)
+    producers = producers_by_parent(desc)
     # Edges run parent -> arc -> child; a cycle means a state is needed to build itself.
     state: dict[str, int] = {}
     reported: set[frozenset] = set()
@@ -471,9 +498,7 @@ def _edges(node: str, producers: dict[str, list[ArcDecl]]) -> list:
 
 
 def _check_unreachable(desc: GraphDescription, nodes: dict[str, NodeDecl], warning) -> None:
-    producers: dict[str, list[ArcDecl]] = {}
-    for arc in desc.arcs:
-        producers.setdefault(arc.parent, []).append(arc)
+    producers = producers_by_parent(desc)
     reached = {desc.root}
     todo = [desc.root]
     while todo:
@@ -502,29 +527,16 @@ def _check_shared_children(desc: GraphDescription, nodes: dict[str, NodeDecl],
                                    f'up to {MAX_NODES_SHARED_CHECK} nodes per file)')
         return
     order = {n.name: i for i, n in enumerate(desc.nodes)}
-    producers: dict[str, list[ArcDecl]] = {}
-    for arc in desc.arcs:
-        producers.setdefault(arc.parent, []).append(arc)
+    producers = producers_by_parent(desc)
     below: dict[str, int] = {}
 
     def descendants(name: str) -> int:
-        # Iterative post-order: the file is acyclic here, but may be deep.
-        stack = [name]
-        while stack:
-            top = stack[-1]
-            if top in below:
-                stack.pop()
-                continue
-            pending = [c for a in producers.get(top, ()) for c in a.children if c not in below]
-            if pending:
-                stack.extend(pending)
-                continue
+        for top in bottom_up(name, producers, below):
             bits = 1 << order[top]
             for a in producers.get(top, ()):
                 for c in a.children:
                     bits |= below[c]
             below[top] = bits
-            stack.pop()
         return below[name]
 
     warned: set[str] = set()
