@@ -584,7 +584,16 @@ def read_graph_file(path: str, raw: Optional[dict[str, bytes]] = None
                                                      'a graph file')]
         with open(path, 'rb') as stream:
             # Bounded: a device or pipe (/dev/zero, <(...)) reports size 0 and may not end.
-            data = stream.read(MAX_FILE_BYTES + 1)
+            # Read in pieces: one read of the whole limit would allocate it for every file.
+            pieces = []
+            total = 0
+            while total <= MAX_FILE_BYTES:
+                piece = stream.read(max(size + 1, 1 << 16))
+                if not piece:
+                    break
+                pieces.append(piece)
+                total += len(piece)
+            data = b''.join(pieces)
         if len(data) > MAX_FILE_BYTES:
             return None, [Problem(ERROR, path, 0, 0, f'the file holds more than the limit of '
                                                      f'{MAX_FILE_BYTES} bytes for a graph file')]
