@@ -118,6 +118,10 @@ class Planner:
         self._parent = [a.parent for a in g.arcs]
         self._producers = [n.producers for n in g.nodes]
         self._rank = self._topological_ranks(n_nodes)
+        # The propagation heaps hold bare ranks (int comparisons are cheaper than tuples).
+        self._at_rank = [0] * len(self._rank)
+        for item, r in enumerate(self._rank):
+            self._at_rank[r] = item
         self._n = n_nodes
         self._root = g.root
         self._node_items = tuple(Item(NODE, n.id, g.instances[n.instance].scope, n.name)
@@ -731,20 +735,21 @@ class Planner:
     def _update_costs(self) -> None:
         """Recompute only what the last changes can reach (values are not logged)."""
         n_nodes = self._n
-        rank = self._rank
+        rank, at_rank = self._rank, self._at_rank
         below, arc_below = self.below, self.arc_below
         regret, arc_regret = self.regret, self.arc_regret
         producers, dp_users, inputs, parent = (self._producers, self._dp_users, self._inputs,
                                                self._parent)
         nodes = self.graph.nodes
-        heap: list[tuple[int, int]] = []
+        heap: list[int] = []
         queued: set[int] = set()
         heappush, heappop = heapq.heappush, heapq.heappop
 
         def push(item: int) -> None:
-            if item not in queued:
-                queued.add(item)
-                heappush(heap, (rank[item], item))
+            r = rank[item]
+            if r not in queued:
+                queued.add(r)
+                heappush(heap, r)
 
         for n in self._dirty_nodes:
             push(n)
@@ -755,7 +760,7 @@ class Planner:
         changed_nodes: list[int] = []
         changed_arcs: list[int] = []
         while heap:
-            item = heappop(heap)[1]
+            item = at_rank[heappop(heap)]
             if item < n_nodes:
                 value = self._node_below(item)
                 if value != below[item]:
@@ -776,9 +781,10 @@ class Planner:
         queued = set()
 
         def push_down(item: int) -> None:
-            if item not in queued:
-                queued.add(item)
-                heappush(heap, (-rank[item], item))
+            r = rank[item]
+            if r not in queued:
+                queued.add(r)
+                heappush(heap, -r)
 
         for n in changed_nodes:
             push_down(n)
@@ -793,7 +799,7 @@ class Planner:
             for a in producers[n]:
                 push_down(n_nodes + a)
         while heap:
-            item = heappop(heap)[1]
+            item = at_rank[-heappop(heap)]
             if item < n_nodes:
                 value = self._node_regret(item)
                 if value != regret[item]:
