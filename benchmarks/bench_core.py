@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -43,20 +44,29 @@ def measure(path: str, lower_leaves: str) -> dict:
     planner = Planner(graph, lower_leaves=lower_leaves)
     first = planner.feasible()
     t_load = time.perf_counter() - t0
-    reports = 0
-    t1 = time.perf_counter()
-    feasible = first
+    # Small graphs run several times (median): one run is a few milliseconds, which the
+    # noise of a shared machine would swamp.
+    repeats = 5 if len(graph.nodes) + len(graph.arcs) < 5000 else 1
+    runs = []
     worst = 0.0
-    while not planner.solved and not planner.dead_end:
-        costed = [(i, c) for i, c in feasible if c is not None]
-        item, _ = min(costed, key=lambda ic: (ic[1], ic[0].kind != NODE, ic[0].id))
-        s = time.perf_counter()
-        outcome = planner.report(item.kind, item.name, item.scope)
-        assert outcome.accepted, outcome
-        feasible = planner.feasible()
-        worst = max(worst, time.perf_counter() - s)
-        reports += 1
-    t_run = time.perf_counter() - t1
+    for _ in range(repeats):
+        if runs:
+            planner = Planner(graph, lower_leaves=lower_leaves)
+            first = planner.feasible()
+        reports = 0
+        feasible = first
+        t1 = time.perf_counter()
+        while not planner.solved and not planner.dead_end:
+            costed = [(i, c) for i, c in feasible if c is not None]
+            item, _ = min(costed, key=lambda ic: (ic[1], ic[0].kind != NODE, ic[0].id))
+            s = time.perf_counter()
+            outcome = planner.report(item.kind, item.name, item.scope)
+            assert outcome.accepted, outcome
+            feasible = planner.feasible()
+            worst = max(worst, time.perf_counter() - s)
+            reports += 1
+        runs.append(time.perf_counter() - t1)
+    t_run = statistics.median(runs)
     return {'file': path, 'instances': len(graph.instances), 'nodes': len(graph.nodes),
             'arcs': len(graph.arcs), 'load_ms': t_load * 1e3, 'reports': reports,
             'run_ms': t_run * 1e3, 'per_report_ms': t_run * 1e3 / max(reports, 1),
