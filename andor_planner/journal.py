@@ -5,15 +5,23 @@ what a report means. A journal for another graph or other options is never repla
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
+import errno
 import json
 import os
+import stat
 import time
 from typing import Optional
 
 from .problems import JournalError
 
 SCHEMA_JOURNAL = 'andor_planner/journal/1'
+
+
+class JournalDamaged(JournalError):
+    """The file is not an andor_planner journal, or is damaged before its last line: it
+    cannot be replayed, and is moved aside."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,9 +62,13 @@ class JournalContents:
 
 
 def read_journal(path: str) -> JournalContents:
-    """Read a journal; a torn last line is dropped with a warning. Raises JournalError
-    when the file cannot be read or is damaged before its last line."""
+    """Read a journal; a torn last line is dropped with a warning. Raises JournalDamaged
+    when the file is damaged before its last line or is no journal, JournalError when it
+    cannot be read (or is not a regular file: a directory is not renamed, a device or a
+    pipe not read without end)."""
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            raise JournalError(f'journal {path} is not a regular file')
         with open(path, 'rb') as stream:
             data = stream.read()
     except FileNotFoundError:
@@ -86,70 +98,137 @@ def read_journal(path: str) -> JournalContents:
                                 'was stopped while writing it)')
                 torn_at = start
                 break
-            raise JournalError(f'{path}:{index + 1}: damaged journal line; the journal '
-                               'cannot be replayed') from None
+            raise JournalDamaged(f'{path}:{index + 1}: damaged journal line; the journal '
+                                 'cannot be replayed') from None
         number = index + 1
         if header is None:
             header = JournalHeader.from_dict(value)
             if header is None:
-                raise JournalError(f'{path}:{number}: not an andor_planner journal (no '
-                                   f'"{SCHEMA_JOURNAL}" header)')
+                raise JournalDamaged(f'{path}:{number}: not an andor_planner journal (no '
+                                     f'"{SCHEMA_JOURNAL}" header)')
             continue
         entries.append(value)
     return JournalContents(header, tuple(entries), tuple(warnings), torn_at)
 
 
 def move_aside(path: str, why: str) -> str:
-    """Rename a journal that must not be replayed; return the new name."""
+    """Rename a journal that must not be replayed; return the new name. Raises JournalError
+    when it cannot be renamed (then it must not be overwritten either)."""
     stamp = time.strftime('%Y%m%d-%H%M%S')
     target = f'{path}.{why}-{stamp}'
     n = 1
     while os.path.exists(target):
         n += 1
         target = f'{path}.{why}-{stamp}-{n}'
-    os.replace(path, target)
+    try:
+        os.replace(path, target)
+    except OSError as err:
+        raise JournalError(f'cannot move journal {path} aside (it must not be replayed): '
+                           f'{err.strerror}') from None
     return target
 
 
 class JournalWriter:
-    """Appends entries, each flushed and fsynced before `append` returns."""
+    """Appends entries, each written and fsynced before `append` returns.
+
+    Unbuffered on purpose: a write that fails leaves nothing in a buffer that a later flush
+    could still put in the file, and the file can be cut back to the last whole entry.
+    """
 
     def __init__(self, path: str, header: JournalHeader, *, truncate_at: Optional[int] = None,
                  fresh: bool = False):
         self.path = path
+        self._fd: Optional[int] = None
         try:
             folder = os.path.dirname(os.path.abspath(path))
             os.makedirs(folder, exist_ok=True)
             if fresh or not os.path.exists(path):
-                self._stream = open(path, 'wb')
-                self._write(header.as_dict())
+                self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+                self._end = 0
+                self._write(_line(header.as_dict()))
+                _sync_folder(folder)
             else:
-                self._stream = open(path, 'r+b')
+                self._fd = os.open(path, os.O_RDWR)
                 if truncate_at is not None:
-                    self._stream.truncate(truncate_at)
-                self._stream.seek(0, os.SEEK_END)
+                    os.ftruncate(self._fd, truncate_at)
+                self._end = os.lseek(self._fd, 0, os.SEEK_END)
                 # A last line without its newline would glue to the next entry.
-                if self._stream.tell():
-                    self._stream.seek(-1, os.SEEK_END)
-                    if self._stream.read(1) != b'\n':
-                        self._stream.write(b'\n')
+                if self._end and os.pread(self._fd, 1, self._end - 1) != b'\n':
+                    self._write(b'\n')
         except OSError as err:
+            self.close()
             raise JournalError(f'cannot write journal {path}: {err.strerror}') from None
 
-    def _write(self, entry: dict) -> None:
-        self._stream.write(json.dumps(entry, separators=(',', ':')).encode() + b'\n')
-        self._stream.flush()
-        os.fsync(self._stream.fileno())
+    def _write(self, data: bytes, sync: bool = True) -> None:
+        view = memoryview(data)
+        while view:
+            written = os.pwrite(self._fd, view, self._end)
+            self._end += written
+            view = view[written:]
+        if sync:
+            os.fsync(self._fd)
 
-    def append(self, entry: dict) -> None:
+    @property
+    def end(self) -> int:
+        """Offset after the last entry written."""
+        return self._end
+
+    def append(self, entry: dict, sync: bool = True) -> None:
+        """Write one entry and (unless `sync` is false: then `sync()` must follow) fsync it.
+        On failure (disk full, file too large, I/O error) the file is cut back to the last
+        whole entry where possible, so an entry the caller was told failed is not replayed
+        later. Raises JournalError."""
+        start = self._end
         try:
-            self._write(entry)
-        except (OSError, ValueError) as err:
-            raise JournalError(f'cannot write journal {self.path}: '
-                               f'{getattr(err, "strerror", None) or err}') from None
+            self._check_open()
+            self._write(_line(entry), sync)
+        except OSError as err:
+            self.cut_back(start)
+            raise JournalError(f'cannot write journal {self.path}: {err.strerror}') from None
+
+    def sync(self) -> None:
+        """fsync what `append(..., sync=False)` wrote; raises JournalError."""
+        try:
+            self._check_open()
+            os.fsync(self._fd)
+        except OSError as err:
+            raise JournalError(f'cannot write journal {self.path}: {err.strerror}') from None
+
+    def cut_back(self, offset: int) -> None:
+        """Drop everything after `offset` (entries whose writing failed or that are taken
+        back); best effort: a torn last line is dropped on replay anyway."""
+        if self._fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.ftruncate(self._fd, offset)
+            os.fsync(self._fd)
+        self._end = min(self._end, offset)
+
+    def _check_open(self) -> None:
+        if self._fd is None:
+            raise OSError(errno.EBADF, 'the journal is closed')
 
     def close(self) -> None:
-        try:
-            self._stream.close()
-        except OSError:  # pragma: no cover - closing after a failed write
-            pass
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            self._fd = None
+
+
+def _line(entry: dict) -> bytes:
+    return json.dumps(entry, separators=(',', ':')).encode() + b'\n'
+
+
+def _sync_folder(folder: str) -> None:
+    """Make a new file's directory entry durable (a journal that vanishes on power loss
+    would lose everything in it)."""
+    try:
+        descriptor = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(descriptor)
+    except OSError:
+        pass
+    finally:
+        os.close(descriptor)

@@ -8,14 +8,17 @@ Run it as ``ros2 run andor_planner planner_node``, ``planner_node`` (console scr
 """
 from __future__ import annotations
 
+import collections
 import contextlib
 from dataclasses import dataclass
 import os
 import signal
+import struct
 import sys
 import threading
+import time
 import traceback
-from typing import Iterator, Optional
+from typing import Callable, Iterator, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
@@ -27,6 +30,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
@@ -36,6 +40,8 @@ from .documents import (assignments_document, dumps, event_document, feasible_do
 from .dot import to_dot
 from .graph import check_graph, TaskGraph
 from .planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Outcome
+from .problems import ReportFormatError
+from .reports import MAX_REPORT_BYTES
 from .session import Session
 from .share import find_share_directory, ShareNotFoundError
 
@@ -43,7 +49,16 @@ NODE_NAME = 'andor_planner'
 #: Keep-last depth of the report inputs: ten seconds of reports at 1000/s fit, so a burst
 #: while the node is busy (a graph switch, a slow journal disk) loses nothing.
 REPORT_QUEUE_DEPTH = 10000
-EVENTS_QUEUE_DEPTH = 100
+#: The events answer the reports one for one, so they get the same depth: a reliable
+#: keep-last writer drops its oldest sample when full, acknowledged or not, and a client
+#: counting its answers through a burst would miss some.
+EVENTS_QUEUE_DEPTH = REPORT_QUEUE_DEPTH
+#: Rejections logged one by one in a second; beyond this they are counted (all are on
+#: ~/events), so a flood of junk cannot turn into a flood of log lines.
+REJECTIONS_LOGGED_PER_SECOND = 20
+#: Reports the worker applies in one go (one journal fsync, one state publication): bounds
+#: the delay a batch adds to the answer of its first report.
+MAX_BATCH = 100
 
 #: Reliable, keep-last 1, transient_local: a subscriber that joins late gets the last state.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -154,9 +169,87 @@ PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
         'resumes. Empty: no journal.', read_only=True)),
     'publish_dot': (True, _descriptor(
         'Publish the Graphviz DOT of the current state on ~/graph_dot.')),
+    'publish_period': (0.005, _descriptor(
+        'Least seconds between two publications of the latched state (~/feasible, '
+        '~/assignments, ~/<agent>/next_action). A change is published at once when the last '
+        'publication is older than this, else at the end of the period, so bursts of reports '
+        'cost one publication and the latest state always goes out. 0: after every change.',
+        float_range=(0.0, 1.0))),
+    'dot_period': (0.5, _descriptor(
+        'The same for ~/graph_dot, which is large and slow to build.',
+        float_range=(0.0, 60.0))),
     'diagnostics_period': (1.0, _descriptor(
         'Seconds between two messages on /diagnostics.', float_range=(0.1, 60.0))),
 }
+
+
+class Coalescer:
+    """Publishes the latest state at most once per `period` seconds.
+
+    `changed()` publishes at once when the last publication is at least a period old (a
+    lone report is answered without delay); otherwise the change is pending and goes out,
+    as whatever the state is by then, when the period since the last publication ends
+    (`publish_if_due`, called by the report worker, which also sleeps until then). Time is
+    the steady clock: a simulated clock that stands still must not hold the state back.
+    """
+
+    def __init__(self, period: float, publish: Callable[[], None]):
+        self.period = period
+        self._publish = publish
+        self._last = -float('inf')
+        self.pending = False
+
+    def changed(self) -> None:
+        if not self.pending:
+            if time.monotonic() - self._last >= self.period:
+                self.flush()
+            else:
+                self.pending = True
+
+    def due_in(self) -> Optional[float]:
+        """Seconds until the pending change is due (<= 0: now), None when none is."""
+        return self._last + self.period - time.monotonic() if self.pending else None
+
+    def publish_if_due(self) -> None:
+        due = self.due_in()
+        if due is not None and due <= 0:
+            self.flush()
+
+    def flush(self) -> None:
+        self.pending = False
+        self._last = time.monotonic()
+        self._publish()
+
+
+#: Encapsulation identifiers of plain CDR (XCDR1 and XCDR2, big and little endian): a
+#: serialized std_msgs/String is then the identifier, two option bytes, a uint32 length
+#: that counts the terminating NUL, and the bytes.
+_PLAIN_CDR = {b'\x00\x00': '>', b'\x00\x01': '<', b'\x00\x06': '>', b'\x00\x07': '<'}
+#: Serialization overhead of a std_msgs/String: header, length and terminating NUL.
+_STRING_OVERHEAD = 9
+
+
+def report_payload(serialized: bytes) -> bytes:
+    """The bytes a serialized std_msgs/String carries, unread: the size limit applies before
+    anything is decoded, and invalid UTF-8 stays visible to the report parser (rclpy would
+    replace it). Raises ReportFormatError for an oversized or broken message."""
+    if len(serialized) > MAX_REPORT_BYTES + _STRING_OVERHEAD:
+        raise ReportFormatError(f'report of {len(serialized) - _STRING_OVERHEAD} bytes is '
+                                f'above the limit of {MAX_REPORT_BYTES} bytes')
+    endian = _PLAIN_CDR.get(bytes(serialized[:2]))
+    if endian is None:
+        # Another encapsulation: let rclpy decode it (it replaces invalid UTF-8).
+        try:
+            return deserialize_message(serialized, String).data.encode('utf-8')
+        except Exception as err:  # noqa: B902 - whatever the decoder raises, it is junk
+            raise ReportFormatError(f'cannot decode the message: {err}') from None
+    if len(serialized) < 8:
+        raise ReportFormatError('truncated message')
+    (length,) = struct.unpack(endian + 'I', serialized[4:8])
+    data = serialized[8:8 + length]
+    if length < 1 or len(data) != length or data[-1:] != b'\x00':
+        raise ReportFormatError('truncated message')
+    return bytes(data[:-1])
 
 
 class PlannerNode(Node):
@@ -165,18 +258,21 @@ class PlannerNode(Node):
     Parameters (see `PARAMETERS` for the descriptions):
         graph_file (string, '' = shipped example; settable at run time), agents_file,
         human_suffix, human_agent, robot_agent, auto_solve_parents, lower_leaves ('auto' or
-        'report'), journal_file (all read-only), publish_dot (bool), diagnostics_period
-        (double, 0.1 to 60 s).
+        'report'), journal_file (all read-only), publish_dot (bool), publish_period (double,
+        0 to 1 s), dot_period (double, 0 to 60 s), diagnostics_period (double, 0.1 to 60 s).
 
-    Subscriptions (std_msgs/String; reliable, volatile, keep-last REPORT_QUEUE_DEPTH):
+    Subscriptions (std_msgs/String, taken serialized so the size limit applies before
+    decoding; reliable, volatile, keep-last REPORT_QUEUE_DEPTH):
         ~/solved_nodes, ~/solved_hyperarcs: a bare name, {"name", "graph", "agent"} or a list.
 
     Publishers:
         ~/feasible, ~/assignments (JSON), ~/<agent>/next_action (``scope:arc`` or ''),
         ~/graph_dot (DOT text): std_msgs/String, latched (reliable, transient_local, depth
-        1), published when the planner's state changed.
-        ~/events (std_msgs/String JSON, reliable, volatile, depth 100): every report, undo
-        and reset, accepted or rejected, with the reason.
+        1), published when the planner's state changed, at most every publish_period
+        (dot_period) seconds, always the latest state.
+        ~/events (std_msgs/String JSON, reliable, volatile, depth EVENTS_QUEUE_DEPTH): every
+        report, undo and reset, accepted or rejected, with the reason; an accepted one only
+        once it is in the journal.
         /diagnostics (diagnostic_msgs/DiagnosticArray), every diagnostics_period seconds.
 
     Services (std_srvs/Trigger, JSON in ``message``):
@@ -196,6 +292,10 @@ class PlannerNode(Node):
         self._lock = threading.Lock()
         self._rejected_count = 0
         self._published_revision: Optional[int] = None
+        self._dot_revision: Optional[int] = None
+        self._journal_error_told: Optional[str] = None
+        self._rejections_second = 0
+        self._rejections_in_second = 0
         try:
             self._agents, self._loaded = self._configure()
             self._session = self._open_session(self._loaded)
@@ -203,11 +303,19 @@ class PlannerNode(Node):
             self.destroy_node()
             raise
         self._staged: Optional[tuple[str, LoadedGraph]] = None
+        # Reports wait here, in arrival order, for the worker thread.
+        self._queue: collections.deque[tuple[str, str, bytes]] = collections.deque()
+        self._queue_changed = threading.Condition()
+        self._stopping = False
         self._create_endpoints()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._log_start()
         self._publish_state(force=True)
+        self._tell_journal_error()
+        self._worker = threading.Thread(target=self._work, name='andor_planner reports',
+                                        daemon=True)
+        self._worker.start()
 
     # ------------------------------------------------------------------------------------
     # set-up
@@ -270,13 +378,17 @@ class PlannerNode(Node):
         self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
         self._events_pub = self.create_publisher(String, '~/events', EVENTS_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._state_out = Coalescer(self._param('publish_period'), self._publish_latched)
+        self._dot_out = Coalescer(self._param('dot_period'), self._publish_dot)
+        # raw=True: the callback gets the serialized message, so an oversized one is
+        # refused before it is decoded at all.
         self.create_subscription(String, '~/solved_nodes',
-                                 lambda msg: self._on_report(NODE, 'solved_nodes', msg),
-                                 REPORT_QOS)
+                                 lambda raw: self._on_report(NODE, 'solved_nodes', raw),
+                                 REPORT_QOS, raw=True)
         self.create_subscription(String, '~/solved_hyperarcs',
-                                 lambda msg: self._on_report(HYPERARC, 'solved_hyperarcs',
-                                                             msg),
-                                 REPORT_QOS)
+                                 lambda raw: self._on_report(HYPERARC, 'solved_hyperarcs',
+                                                             raw),
+                                 REPORT_QOS, raw=True)
         self.create_service(Trigger, '~/get_plan', self._on_get_plan)
         self.create_service(Trigger, '~/undo', self._on_undo)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -300,10 +412,28 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------------------------
     # state out
-    def _publish_state(self, force: bool = False) -> None:
-        """Republish the latched state if the planner changed since the last time."""
+    def _publish_state(self, force: bool = False, now: bool = False) -> None:
+        """Republish the latched state if the planner changed since it was last published:
+        at once with `force` (everything) or `now`, else through the coalescers. Called
+        under the lock, after the journal has the change."""
+        if force:
+            self._published_revision = self._dot_revision = None
+            self._next_action = dict.fromkeys(self._next_action)
+        if self._session.planner.revision == self._published_revision:
+            return
+        if force or now:
+            self._state_out.flush()
+            self._dot_out.flush()
+        else:
+            self._state_out.changed()
+            self._dot_out.changed()
+            if self._state_out.pending or self._dot_out.pending:
+                with self._queue_changed:     # the worker sleeps until they are due
+                    self._queue_changed.notify()
+
+    def _publish_latched(self) -> None:
         planner = self._session.planner
-        if not force and planner.revision == self._published_revision:
+        if planner.revision == self._published_revision:
             return
         self._published_revision = planner.revision
         self._feasible_pub.publish(String(data=dumps(feasible_document(planner))))
@@ -313,24 +443,56 @@ class PlannerNode(Node):
         for agent, publisher in self._next_action_pubs.items():
             arc = assignments.get(agent)
             action = '' if arc is None else scoped_name(planner.arc_item(arc))
-            if force or action != self._next_action[agent]:
+            if action != self._next_action[agent]:
                 self._next_action[agent] = action
                 publisher.publish(String(data=action))
-        self._publish_dot()
 
     def _publish_dot(self) -> None:
-        if self._param('publish_dot'):
-            self._dot_pub.publish(String(data=to_dot(self._session.planner)))
+        planner = self._session.planner
+        if not self._param('publish_dot') or planner.revision == self._dot_revision:
+            return
+        self._dot_revision = planner.revision
+        self._dot_pub.publish(String(data=to_dot(planner)))
 
-    def _publish_events(self, outcomes: list[Outcome], source: str) -> None:
-        revision = self._session.planner.revision
+    def _publish_events(self, outcomes: list[Outcome], source: str,
+                        revision: Optional[int] = None) -> None:
+        """One event per outcome of a message; `revision`: the planner's once the message
+        was handled (default: now)."""
+        if revision is None:
+            revision = self._session.planner.revision
         for outcome in outcomes:
             if not outcome.accepted:
                 self._rejected_count += 1
-                self.get_logger().info(f'{source}: rejected {outcome.name!r}: '
-                                       f'{outcome.reason}')
+                self._log_rejection(source, outcome)
             self._events_pub.publish(
                 String(data=dumps(event_document(outcome, revision, source))))
+        self._tell_journal_error()
+
+    def _log_rejection(self, source: str, outcome: Outcome) -> None:
+        second = int(time.monotonic())
+        if second != self._rejections_second:
+            skipped = self._rejections_in_second - REJECTIONS_LOGGED_PER_SECOND
+            if skipped > 0:
+                self.get_logger().info(f'{skipped} more rejected report(s) in one second, '
+                                       'not logged one by one (each is on ~/events)')
+            self._rejections_second, self._rejections_in_second = second, 0
+        self._rejections_in_second += 1
+        if self._rejections_in_second <= REJECTIONS_LOGGED_PER_SECOND:
+            self.get_logger().info(f'{source}: rejected {outcome.name!r}: {outcome.reason}')
+
+    def _tell_journal_error(self) -> None:
+        """Say once, on the log and on ~/events, that the journal cannot be written: from
+        now on every report is refused."""
+        error = self._session.journal_error
+        if error is None or error == self._journal_error_told:
+            return
+        self._journal_error_told = error
+        reason = (f'the journal cannot be written ({error}); every report, undo and reset '
+                  'is refused until the node is restarted with a journal it can write')
+        self.get_logger().error(reason)
+        self._events_pub.publish(String(data=dumps(event_document(
+            Outcome(False, 'journal', self._session.journal_file or '', None, reason),
+            self._session.planner.revision, 'journal'))))
 
     def diagnostic_status(self) -> DiagnosticStatus:
         """The planner's health as one diagnostic status."""
@@ -359,6 +521,7 @@ class PlannerNode(Node):
             'rejected_reports': self._rejected_count,
             'journal_file': session.journal_file or '',
             'journal_error': session.journal_error or '',
+            'queued_reports': len(self._queue),
         }
         return DiagnosticStatus(
             level=level, name=f'{self.get_name()}: task planner',
@@ -382,20 +545,75 @@ class PlannerNode(Node):
             self.get_logger().error(f'{what}: internal error {type(err).__name__}: {err}\n'
                                     + traceback.format_exc())
 
-    def _on_report(self, kind: str, source: str, msg: String) -> None:
-        with self._lock:
+    def _on_report(self, kind: str, source: str, serialized: bytes) -> None:
+        """Executor callback: hand the report to the worker; never waits for anything."""
+        with self._queue_changed:
+            if len(self._queue) < REPORT_QUEUE_DEPTH:
+                self._queue.append((kind, source, serialized))
+                self._queue_changed.notify()
+                return
+        # Refused explicitly rather than dropped: the client learns it must send it again.
+        outcome = Outcome(False, kind, _excerpt(serialized), None, 'refused: the planner is '
+                          f'overloaded ({REPORT_QUEUE_DEPTH} reports waiting); nothing was '
+                          'applied, send it again later')
+        with self._guarded(f'a report on {source}'), self._lock:
+            self._publish_events([outcome], source)
+
+    def _work(self) -> None:
+        """The worker thread: applies the queued reports in arrival order, a batch at a
+        time (one journal fsync per batch, then the events, then the state), and publishes
+        pending state changes when they are due."""
+        while True:
+            with self._queue_changed:
+                while not self._queue and not self._stopping:
+                    due = [d for d in (self._state_out.due_in(), self._dot_out.due_in())
+                           if d is not None]
+                    if due and min(due) <= 0:
+                        break
+                    self._queue_changed.wait(min(due) if due else None)
+                if self._stopping:
+                    return
+                batch = [self._queue.popleft() for _ in range(min(len(self._queue),
+                                                                  MAX_BATCH))]
             try:
-                outcomes = self._session.submit(kind, msg.data)
-                self._publish_state()
-            except Exception as err:  # noqa: B902 - a bug must cost one report, not the node
-                self.get_logger().error(f'report on {source}: internal error '
-                                        f'{type(err).__name__}: {err}\n'
-                                        + traceback.format_exc())
-                text = msg.data if len(msg.data) <= 60 else msg.data[:57] + '...'
-                outcomes = [Outcome(False, kind, text, None,
-                                    'internal error in the planner node; see its log')]
-            with self._guarded(f'events of a report on {source}'):
-                self._publish_events(outcomes, source)
+                with self._lock:
+                    if batch:
+                        self._apply_batch(batch)
+                    self._state_out.publish_if_due()
+                    self._dot_out.publish_if_due()
+            except Exception as err:  # noqa: B902 - a bug must cost one batch, not the node
+                if not self.context.ok():
+                    return      # shutting down: the publishers are gone
+                self.get_logger().error(f'reports: internal error {type(err).__name__}: '
+                                        f'{err}\n' + traceback.format_exc())
+
+    def _apply_batch(self, batch: list[tuple[str, str, bytes]]) -> None:
+        """Apply a batch of serialized reports and answer each on ~/events (under the
+        lock). Nothing is published before the journal has the batch on disk."""
+        results: list[Optional[list[Outcome]]] = [None] * len(batch)
+        revision = self._session.planner.revision
+        readable: list[tuple[int, str, bytes]] = []
+        for i, (kind, _, serialized) in enumerate(batch):
+            try:
+                readable.append((i, kind, report_payload(serialized)))
+            except ReportFormatError as err:
+                results[i] = [Outcome(False, kind, _excerpt(serialized), None,
+                                      f'malformed report: {err}')]
+        try:
+            applied = self._session.submit_all([(kind, data) for _, kind, data in readable])
+            for (i, _, _), outcomes in zip(readable, applied):
+                results[i] = outcomes
+        except Exception as err:  # noqa: B902 - a bug must cost these reports, not the node
+            self.get_logger().error(f'reports: internal error {type(err).__name__}: {err}\n'
+                                    + traceback.format_exc())
+        self._publish_state()
+        for (kind, source, serialized), outcomes in zip(batch, results):
+            outcomes = outcomes or [Outcome(False, kind, _excerpt(serialized), None,
+                                            'internal error in the planner node; see its log')]
+            # Each event carries the revision its own message led to, as if the batch had
+            # been handled one message at a time (an accepted report is one revision).
+            revision += sum(outcome.accepted for outcome in outcomes)
+            self._publish_events(outcomes, source, revision)
 
     def _on_get_plan(self, request: Trigger.Request,
                      response: Trigger.Response) -> Trigger.Response:
@@ -419,7 +637,7 @@ class PlannerNode(Node):
         response.success, response.message = False, 'internal error; see the node log'
         with self._guarded(name), self._lock:
             outcome = getattr(self._session, name)()
-            self._publish_state()
+            self._publish_state(now=True)
             self._publish_events([outcome], name)
             response.success = outcome.accepted
             response.message = dumps(event_document(outcome, self._session.planner.revision,
@@ -457,6 +675,10 @@ class PlannerNode(Node):
                 self._switch_graph(self._staged[1])
             elif 'publish_dot' in names:
                 self._publish_dot()
+            if 'publish_period' in names:
+                self._state_out.period = names['publish_period'].value
+            if 'dot_period' in names:
+                self._dot_out.period = names['dot_period'].value
             if 'diagnostics_period' in names:
                 self.destroy_timer(self._diagnostics_timer)
                 self._diagnostics_timer = self.create_timer(
@@ -472,13 +694,28 @@ class PlannerNode(Node):
         self.get_logger().info('switched graph')
         self._log_start()
         self._publish_state(force=True)
+        self._tell_journal_error()
 
     def destroy_node(self) -> None:
-        """Close the journal, then the node."""
+        """Stop the worker (reports still queued are dropped, unanswered, as they would be
+        in the subscription's queue), close the journal, then the node."""
+        worker = getattr(self, '_worker', None)
+        if worker is not None:
+            with self._queue_changed:
+                self._stopping = True
+                self._queue_changed.notify()
+            worker.join()
         session = getattr(self, '_session', None)
         if session is not None:
-            session.close()
+            with self._lock:
+                session.close()
         super().destroy_node()
+
+
+def _excerpt(serialized: bytes) -> str:
+    """The start of a message's text, to name a report that could not be read."""
+    text = bytes(serialized[8:8 + 61]).rstrip(b'\x00').decode('utf-8', 'replace').strip()
+    return text if len(text) <= 60 else text[:57] + '...'
 
 
 def _diagnostic_value(value: object) -> str:
@@ -521,6 +758,12 @@ def main(args: Optional[list[str]] = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: B902
+        # A signal shuts the context down from another thread; the executor, caught
+        # between its check of the context and building its wait set, raises an RCLError
+        # ("the given context is not valid"). That is the shutdown, not a failure.
+        if rclpy.ok():
+            raise
     finally:
         ignore_late_interrupts()
         node.destroy_node()

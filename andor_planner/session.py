@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Callable, Optional, Union
+from typing import Callable, Optional, Sequence, Union
 
 from .agents import AgentConfig
 from .graph import TaskGraph
-from .journal import JournalHeader, JournalWriter, move_aside, read_journal
+from .journal import (JournalDamaged, JournalHeader, JournalWriter, move_aside,
+                      read_journal)
 from .planner import HYPERARC, NODE, Outcome, Planner
 from .problems import JournalError, ReportFormatError
 from .reports import parse_report, ReportRequest
@@ -34,6 +35,7 @@ class Session:
         self._log = log or (lambda message: None)
         self._journal: Optional[JournalWriter] = None
         self._closed = False
+        self._sync_each = True          # false inside submit_all: one fsync for the batch
         if self.journal_file:
             self._open_journal()
 
@@ -55,6 +57,34 @@ class Session:
             return [Outcome(False, kind, _excerpt(text), None, f'malformed report: {err}')]
         return self.submit_items(kind, items)
 
+    def submit_all(self, reports: Sequence[tuple[str, Union[str, bytes]]]
+                   ) -> list[list[Outcome]]:
+        """`submit` for several (kind, payload) reports in order, with one fsync for all of
+        them: every change accepted is on disk when this returns. If the journal fails,
+        none of the batch's changes is kept: its accepted reports are taken back, from the
+        state and the journal, and answered as refused."""
+        if self._journal is None or self.journal_error or self.closed:
+            return [self.submit(kind, payload) for kind, payload in reports]
+        start = self._journal.end
+        self._sync_each = False
+        try:
+            results = [self.submit(kind, payload) for kind, payload in reports]
+        finally:
+            self._sync_each = True
+        accepted = sum(outcome.accepted for outcomes in results for outcome in outcomes)
+        if accepted and not self.journal_error:
+            try:
+                self._journal.sync()
+            except JournalError as err:
+                self._journal_failed(err)
+        if not self.journal_error:
+            return results
+        self._journal.cut_back(start)
+        for _ in range(accepted):
+            self.planner.undo()
+        return [[_refused(outcome, self.journal_error) if outcome.accepted else outcome
+                 for outcome in outcomes] for outcomes in results]
+
     def submit_items(self, kind: str, items: list[ReportRequest]) -> list[Outcome]:
         return [self.report(kind, item.name, item.graph, item.agent) for item in items]
 
@@ -70,9 +100,7 @@ class Session:
                 'op': 'report', 'kind': kind, 'graph': outcome.scope, 'name': name,
                 'agent': agent}):
             self.planner.undo()
-            return Outcome(False, kind, name, outcome.scope, 'refused: the journal cannot '
-                           f'be written ({self.journal_error}); progress would be lost',
-                           agent)
+            return _refused(outcome, self.journal_error)
         return outcome
 
     def undo(self) -> Outcome:
@@ -117,42 +145,46 @@ class Session:
         if self._journal is None:
             return True
         try:
-            self._journal.append(entry)
+            self._journal.append(entry, sync=self._sync_each)
             return True
         except JournalError as err:
-            self.journal_error = str(err)
-            self._log(f'journal: {err}')
+            self._journal_failed(err)
             return False
 
+    def _journal_failed(self, err: JournalError) -> None:
+        self.journal_error = str(err)
+        self._log(f'journal: {err}')
+
     def _open_journal(self) -> None:
-        path = self.journal_file
+        """Resume from the journal; when it cannot be written, every change is refused."""
         try:
-            contents = read_journal(path)
-        except JournalError as err:
-            aside = move_aside(path, 'damaged')
-            self._log(f'journal: {err}; moved it to {aside} and started fresh')
-            contents = None
-        truncate_at = None
-        fresh = contents is None or contents.header is None
-        if contents is not None:
-            for warning in contents.warnings:
-                self._log(f'journal: {warning}')
-            truncate_at = contents.torn_at
-            if contents.header is not None and contents.header != self.header:
-                aside = move_aside(path, 'foreign')
-                self._log(f'journal: {path} was written for another graph or other options '
-                          f'(graph {contents.header.graph}, hash '
-                          f'{contents.header.graph_hash[:12]}); moved it to {aside} and '
-                          'started fresh')
-                fresh = True
-            elif contents.header is not None:
-                self.replayed = replay(self.planner, contents.entries, self._log)
-        try:
-            self._journal = JournalWriter(path, self.header, truncate_at=truncate_at,
-                                          fresh=fresh)
+            self._journal = self._resume(self.journal_file)
         except JournalError as err:
             self.journal_error = str(err)
             self._log(f'journal: {err}')
+
+    def _resume(self, path: str) -> JournalWriter:
+        """Replay the journal at `path` (one that must not be replayed is moved aside
+        first) and return its writer, positioned after the last whole entry."""
+        try:
+            contents = read_journal(path)
+        except JournalDamaged as err:
+            aside = move_aside(path, 'damaged')
+            self._log(f'journal: {err}; moved it to {aside} and started fresh')
+            return JournalWriter(path, self.header, fresh=True)
+        for warning in contents.warnings:
+            self._log(f'journal: {warning}')
+        if contents.header is None:          # no file yet, or nothing whole in it
+            return JournalWriter(path, self.header, fresh=True)
+        if contents.header != self.header:
+            aside = move_aside(path, 'foreign')
+            self._log(f'journal: {path} was written for another graph or other options '
+                      f'(graph {contents.header.graph}, hash '
+                      f'{contents.header.graph_hash[:12]}); moved it to {aside} and '
+                      'started fresh')
+            return JournalWriter(path, self.header, fresh=True)
+        self.replayed = replay(self.planner, contents.entries, self._log)
+        return JournalWriter(path, self.header, truncate_at=contents.torn_at)
 
 
 def replay(planner: Planner, entries, log: Callable[[str], None]) -> int:
@@ -182,6 +214,13 @@ def replay(planner: Planner, entries, log: Callable[[str], None]) -> int:
             continue
         applied += 1
     return applied
+
+
+def _refused(outcome: Outcome, journal_error: Optional[str]) -> Outcome:
+    """An accepted report the journal could not keep: refused, as if never applied."""
+    return Outcome(False, outcome.action, outcome.name, outcome.scope, 'refused: the journal '
+                   f'cannot be written ({journal_error}); progress would be lost',
+                   outcome.agent)
 
 
 def _excerpt(text: str) -> str:
