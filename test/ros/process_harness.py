@@ -1,0 +1,136 @@
+"""The node as a separate process, for the reliability tests: started, killed, restarted.
+
+Every process gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a ROS domain of the test's own
+(`ros_harness.subprocess_domain`), ROS_LOG_DIR in the test's tmp folder and a session of its
+own (so a SIGKILL of its group reaches nothing else). Each start may get a namespace of its
+own: a probe made for that namespace then hears that process only, never a killed one whose
+last messages are still on their way.
+"""
+from __future__ import annotations
+
+import contextlib
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import sysconfig
+from typing import Iterator, Optional
+
+import rclpy
+from rclpy.context import Context
+
+from ros_harness import Probe, Spinner
+
+_namespaces = itertools.count()
+STOP_TIMEOUT = 20.0
+
+
+def unique_namespace(tag: str = 'rel') -> str:
+    return f'/{tag}{os.getpid()}_{next(_namespaces)}'
+
+
+def planner_command() -> list[str]:
+    """The venv's `planner_node` console script (what a user runs)."""
+    script = os.path.join(sysconfig.get_path('scripts'), 'planner_node')
+    if os.access(script, os.X_OK):
+        return [script]
+    return [sys.executable, '-m', 'andor_planner.planner_node']
+
+
+def ros_environment(tmp_path, domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain),
+               ROS_LOG_DIR=str(tmp_path / 'ros_log'))
+    return env
+
+
+class PlannerProcess:
+    """One run of planner_node; its stderr goes to a file the test can read."""
+
+    def __init__(self, tmp_path, env: dict[str, str], namespace: str,
+                 parameters: dict[str, object], prefix: Optional[list[str]] = None,
+                 name: str = 'planner_node'):
+        self.namespace = namespace
+        self.planner = f'{namespace}/andor_planner'
+        command = list(prefix or []) + planner_command() + [
+            '--ros-args', '-r', f'__ns:={namespace}']
+        for key, value in parameters.items():
+            command += ['-p', f'{key}:={_ros_value(value)}']
+        self._stderr = open(tmp_path / f'{name}{namespace.replace("/", "_")}.stderr', 'w+',
+                            encoding='utf-8')
+        self.process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
+                                        stderr=self._stderr, start_new_session=True)
+
+    def log(self) -> str:
+        self._stderr.flush()
+        self._stderr.seek(0)
+        return self._stderr.read()
+
+    def kill(self) -> None:
+        """SIGKILL: no clean-up, no last words."""
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.process.pid, signal.SIGKILL)
+        self.process.wait(timeout=STOP_TIMEOUT)
+
+    def stop(self, signum: int = signal.SIGTERM) -> int:
+        self.process.send_signal(signum)
+        return self.process.wait(timeout=STOP_TIMEOUT)
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            self.kill()
+        self._stderr.close()
+
+
+def _ros_value(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return str(value)
+
+
+class LocalhostRos:
+    """A context of the test's own on `domain` that discovers processes on this machine
+    only, spun in the background; probes for planner processes are made in it."""
+
+    def __init__(self, domain: int):
+        saved = os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+        # Read when the context and its participant are made; conftest.py set OFF for the
+        # in-process tests.
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.context = Context()
+        try:
+            rclpy.init(context=self.context, domain_id=domain)
+            self.spinner = Spinner(self.context)
+        finally:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
+        self._probes: list[Probe] = []
+        self._names = itertools.count()
+
+    def probe(self, planner: str, connect: bool = True) -> Probe:
+        saved = os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        try:
+            probe = Probe(f'reliability_probe_{next(self._names)}', planner=planner,
+                          context=self.context)
+        finally:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
+        self._probes.append(self.spinner.add(probe))
+        if connect:
+            probe.wait_connected()
+        return probe
+
+    def close(self) -> None:
+        self.spinner.stop()
+        for probe in self._probes:
+            probe.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@contextlib.contextmanager
+def localhost_ros(domain: int) -> Iterator[LocalhostRos]:
+    ros = LocalhostRos(domain)
+    try:
+        yield ros
+    finally:
+        ros.close()
