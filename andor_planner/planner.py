@@ -501,8 +501,10 @@ class Planner:
         """Apply reports in order, each to the state the previous one left."""
         return [self.report(*item) for item in items]
 
-    def undo(self) -> Outcome:
-        """Take back the last accepted report."""
+    def undo(self, withdraw: bool = False) -> Outcome:
+        """Take back the last accepted report. With `withdraw`, the report was never made
+        known (its journal entry could not be written): the revision goes back too, so a
+        refused report leaves no trace at all."""
         if not self.history:
             return Outcome(False, 'undo', '', None, 'nothing to undo')
         record = self.history.pop()
@@ -523,7 +525,11 @@ class Planner:
         self._log = []
         self._active.clear()
         self._update_costs()
-        self._counters[1] += 1
+        if withdraw:
+            self._counters[1] -= 1
+            self._plan_cache = (-1, [])     # it may hold the withdrawn revision's plan
+        else:
+            self._counters[1] += 1
         return Outcome(True, 'undo', record.name, record.scope,
                        f'took back the report of {record.kind} {record.name}')
 

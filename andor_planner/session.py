@@ -81,7 +81,7 @@ class Session:
             return results
         self._journal.cut_back(start)
         for _ in range(accepted):
-            self.planner.undo()
+            self.planner.undo(withdraw=True)
         return [[_refused(outcome, self.journal_error) if outcome.accepted else outcome
                  for outcome in outcomes] for outcomes in results]
 
@@ -99,7 +99,7 @@ class Session:
         if outcome.accepted and not self._record({
                 'op': 'report', 'kind': kind, 'graph': outcome.scope, 'name': name,
                 'agent': agent}):
-            self.planner.undo()
+            self.planner.undo(withdraw=True)
             return _refused(outcome, self.journal_error)
         return outcome
 
