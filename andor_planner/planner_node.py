@@ -241,8 +241,9 @@ def report_payload(serialized: bytes) -> bytes:
         # Another encapsulation: let rclpy decode it (it replaces invalid UTF-8).
         try:
             return deserialize_message(serialized, String).data.encode('utf-8')
-        except Exception as err:  # noqa: B902 - whatever the decoder raises, it is junk
-            raise ReportFormatError(f'cannot decode the message: {err}') from None
+        except Exception:  # noqa: B902 - whatever the decoder raises, it is junk
+            raise ReportFormatError('cannot decode the message: not a serialized '
+                                    'std_msgs/String') from None
     if len(serialized) < 8:
         raise ReportFormatError('truncated message')
     (length,) = struct.unpack(endian + 'I', serialized[4:8])

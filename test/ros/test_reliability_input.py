@@ -1,0 +1,239 @@
+"""Hostile input on the report topics: whatever bytes arrive, the answer is an event with a
+reason, and the state moves only by the reports the core accepts.
+
+Messages are published serialized (`Publisher.publish(bytes)`), so the node gets exactly the
+bytes chosen here: invalid UTF-8, broken CDR, strings far above the size limit. A parallel
+core session, fed the same payloads, says what the node must answer.
+"""
+from __future__ import annotations
+
+import json
+import struct
+import threading
+
+from hypothesis import given, HealthCheck, Phase, settings, strategies as st
+import pytest
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from andor_planner.generate import write_table
+from andor_planner.graph import load_graph
+from andor_planner.planner import HYPERARC, NODE
+from andor_planner.planner_node import report_payload, REPORT_QOS
+from andor_planner.problems import ReportFormatError
+from andor_planner.reports import MAX_REPORT_BYTES, MAX_REPORT_ITEMS
+from andor_planner.session import Session
+
+from ros_harness import assert_probe_matches, ExpectedState, Probe, TIMEOUT
+
+SOURCE = {NODE: 'solved_nodes', HYPERARC: 'solved_hyperarcs'}
+
+
+def cdr(data: bytes) -> bytes:
+    """A serialized std_msgs/String (plain CDR, little endian) carrying `data`."""
+    return b'\x00\x01\x00\x00' + struct.pack('<I', len(data) + 1) + data + b'\x00'
+
+
+class EventLog(Node):
+    """Every event the planner sends, with a queue as deep as the planner's (a list of a
+    thousand items is a thousand events at once)."""
+
+    def __init__(self, planner: str = '/andor_planner', **kwargs):
+        super().__init__('event_log', **kwargs)
+        self.events: list[dict] = []
+        self.changed = threading.Condition()
+        self.create_subscription(String, f'{planner}/events', self._on_event, REPORT_QOS)
+
+    def _on_event(self, msg: String) -> None:
+        with self.changed:
+            self.events.append(json.loads(msg.data))
+            self.changed.notify_all()
+
+    def wait_count(self, count: int, what: str) -> list[dict]:
+        with self.changed:
+            if not self.changed.wait_for(lambda: len(self.events) >= count, TIMEOUT):
+                raise AssertionError(f'{what}: {len(self.events)} events, waited for {count}')
+            return list(self.events)
+
+
+class Bench:
+    """A planner node with a journal, a probe, an event log and the core's parallel run."""
+
+    def __init__(self, ros, tmp_path):
+        self.top = write_table(str(tmp_path / 'graph'), 2, hierarchical=True)
+        ros.planner(graph_file=self.top, journal_file=str(tmp_path / 'journal.jsonl'))
+        self.log = EventLog(context=ros.context)
+        ros.spinner.add(self.log)
+        ros._nodes.append(self.log)        # destroyed with the test's other nodes
+        self.probe: Probe = ros.probe()
+        self.log.wait_count(0, 'connected')
+        self.expected = ExpectedState(Session(load_graph(self.top)))
+
+    def core_answer(self, kind: str, serialized: bytes):
+        """What the core makes of the message: its outcomes, or the reason the node's
+        translation refuses it before the core sees it."""
+        try:
+            payload = report_payload(serialized)
+        except ReportFormatError as err:
+            return f'malformed report: {err}'
+        return self.expected.session.submit(kind, payload)
+
+    def send(self, kind: str, serialized: bytes) -> list[dict]:
+        """Send one message; return its events once all have come, after checking them and
+        the state against the core."""
+        before = len(self.log.events)
+        revision = self.expected.planner.revision
+        published = self.probe.feasible_count
+        answer = self.core_answer(kind, serialized)
+        self.probe.publishers_by_kind[kind].publish(serialized)
+        count = 1 if isinstance(answer, str) else len(answer)
+        events = self.log.wait_count(before + count, f'the events of {serialized[:80]!r}')
+        events = events[before:before + count]
+        if isinstance(answer, str):
+            [event] = events
+            assert event['accepted'] is False and event['reason'] == answer, event
+        else:
+            assert events == [self.expected.event(o, SOURCE[kind]) for o in answer]
+        accepted = sum(e['accepted'] for e in events)
+        # Unchanged, or moved by exactly the accepted report(s): one revision each.
+        assert self.expected.planner.revision == revision + accepted
+        plan = json.loads(self.probe.call('get_plan').message)
+        assert plan == self.expected.plan(), 'get_plan differs from the core'
+        if accepted:
+            assert_probe_matches(self.probe, self.expected, f'after {serialized[:80]!r}')
+        else:
+            assert self.probe.feasible_count == published, 'a rejection republished'
+            assert self.probe.feasible == self.expected.feasible()
+        return events
+
+
+@pytest.fixture
+def bench(ros, tmp_path) -> Bench:
+    return Bench(ros, tmp_path)
+
+
+def reason_of(bench: Bench, kind: str, serialized: bytes) -> str:
+    [event] = bench.send(kind, serialized)
+    assert event['accepted'] is False, event
+    return event['reason']
+
+
+# ----------------------------------------------------------------------------------------
+HOSTILE = [
+    ('binary junk', cdr(bytes(range(128, 256))), 'not UTF-8'),
+    ('a NUL inside', cdr(b'Leg1_T\x00Leg2_T'), 'control characters'),
+    ('not CDR at all', b'\x07\x07', 'cannot decode the message'),
+    ('a CDR length past the end', b'\x00\x01\x00\x00\xff\xff\xff\x7fLeg1_T\x00',
+     'truncated message'),
+    ('one byte above the limit', cdr(b'a' * (MAX_REPORT_BYTES + 1)), 'above the limit'),
+    ('a megabyte', cdr(b'[' * (1 << 20)), 'above the limit of 65536 bytes'),
+    ('deeply nested lists', cdr(b'[' * 30000 + b']' * 30000), 'nested too deeply'),
+    ('deeply nested objects', cdr(b'{"name":' * 6000 + b'"x"' + b'}' * 6000),
+     'nested too deeply'),
+    ('a number', cdr(b'5'), 'unknown node'),
+    ('JSON null in a list', cdr(b'[null]'), 'expected a name or an object'),
+    ('a name that is a list', cdr(b'{"name": ["Leg1_T"]}'), '"name" must be a string'),
+    ('an unknown key', cdr(b'{"name": "Leg1_T", "scope": "TableAssembly"}'),
+     'write "graph" for the scope'),
+    ('a graph that is an object', cdr(b'{"name": "Leg1_T", "graph": {}}'),
+     '"graph" must be a string'),
+    ('an empty list', cdr(b'[]'), 'nothing to report'),
+    ('a list above the item limit',
+     cdr(json.dumps(['Leg1_T'] * (MAX_REPORT_ITEMS + 1)).encode()), 'the limit is 1000'),
+    ('a name with a space', cdr(b'Leg1 T'), 'whitespace'),
+    ('a name with a newline', cdr(b'"Leg1_T\\n"'), 'whitespace'),
+    ('a zero-width space', cdr('Leg1_T\u200b'.encode()), 'control characters'),
+    ('a lone surrogate', cdr(b'"\\ud800"'), 'control characters'),
+    ('a unicode name', cdr('Tisch_f\u00fc\u00dfe_\U0001f916'.encode()), 'unknown node'),
+    ('a name above the name limit', cdr(b'L' * 600), '600 characters long'),
+]
+
+
+@pytest.mark.parametrize('case, serialized, reason', HOSTILE, ids=[c[0] for c in HOSTILE])
+def test_hostile_messages_are_rejected_with_a_reason_and_change_nothing(bench, case,
+                                                                        serialized, reason):
+    assert reason in reason_of(bench, NODE, serialized), case
+    # ... and the node still takes a good report.
+    [event] = bench.send(NODE, cdr(b'Leg1_T'))
+    assert event['accepted'], event
+
+
+def test_a_list_of_a_thousand_unknown_names_is_a_thousand_rejections(bench):
+    names = [f'no_such_node_{i}' for i in range(MAX_REPORT_ITEMS)]
+    events = bench.send(NODE, cdr(json.dumps(names).encode()))
+    assert [e['name'] for e in events] == names
+    assert not any(e['accepted'] for e in events)
+
+
+# ----------------------------------------------------------------------------------------
+# Property: any message, any moment.
+def _names(top: str) -> list[str]:
+    graph = load_graph(top)
+    return sorted({n.name for n in graph.nodes} | {a.name for a in graph.arcs})
+
+
+def _json_values(names: list[str]) -> st.SearchStrategy:
+    leaves = (st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False)
+              | st.text(max_size=12) | st.sampled_from(names))
+    keys = st.sampled_from(['name', 'graph', 'agent', 'scope']) | st.text(max_size=6)
+    return st.recursive(leaves, lambda children: st.lists(children, max_size=6)
+                        | st.dictionaries(keys, children, max_size=4), max_leaves=12)
+
+
+def _wrong_but_plausible(names: list[str], scopes: list[str]) -> st.SearchStrategy:
+    """Objects made of the graph's own names, scopes and agents, in any combination."""
+    return st.fixed_dictionaries({'name': st.sampled_from(names)}, optional={
+        'graph': st.sampled_from(scopes) | st.text(max_size=8),
+        'agent': st.sampled_from(['robot', 'human', 'nobody'])}).map(json.dumps)
+
+
+@st.composite
+def messages(draw, bench: Bench) -> tuple[str, bytes]:
+    """A message for either topic: a quarter of them the right report (on the right topic
+    or not), the rest junk and wrong reports. What is offered depends on the run so far:
+    Hypothesis wants the same draws whatever the state, so everything is drawn every time
+    and the state only picks among what was drawn."""
+    names = _names(bench.top)
+    scopes = [inst.scope for inst in load_graph(bench.top).instances]
+    kind = draw(st.sampled_from([NODE, HYPERARC]))
+    right, pick, right_topic = draw(st.integers(0, 3)) == 0, draw(st.integers(0, 63)), \
+        draw(st.booleans())
+    junk = draw(st.one_of(
+        st.binary(max_size=48),                                          # not CDR
+        st.binary(max_size=48).map(cdr),                                 # not UTF-8
+        st.text(max_size=30).map(lambda t: cdr(t.encode('utf-8', 'surrogatepass'))),
+        _json_values(names).map(lambda v: cdr(json.dumps(v).encode())),
+        _wrong_but_plausible(names, scopes).map(lambda t: cdr(t.encode())),
+        st.sampled_from(names).map(lambda n: cdr(n.encode())),
+        st.integers(MAX_REPORT_BYTES - 12, MAX_REPORT_BYTES + 12).map(
+            lambda n: cdr(b'[' * (n - 2) + b'[]')),                    # at the size limit
+        st.integers(MAX_REPORT_ITEMS + 1, 3 * MAX_REPORT_ITEMS).map(    # over the item limit
+            lambda n: cdr(json.dumps(['?'] * n).encode())),
+    ))
+    offered = [item for item, _ in bench.expected.planner.feasible()]
+    if right and offered:
+        item = offered[pick % len(offered)]
+        return (item.kind if right_topic else kind,
+                cdr(json.dumps({'name': item.name, 'graph': item.scope}).encode()))
+    return kind, junk
+
+
+def test_any_message_is_answered_and_moves_the_state_by_exactly_what_it_accepted(bench):
+    accepted = []
+
+    # The node's state carries over from one example to the next, so an example cannot be
+    # replayed or shrunk: generate only, and report the failing example as it came.
+    @settings(max_examples=200, deadline=None, derandomize=True, database=None,
+              phases=[Phase.generate], suppress_health_check=list(HealthCheck))
+    @given(st.data())
+    def throw(data):
+        for _ in range(data.draw(st.integers(1, 3))):
+            if data.draw(st.integers(0, 15)) == 0:       # now and then, start over
+                assert bench.probe.call('reset').success
+                bench.expected.session.reset()
+                continue
+            kind, serialized = data.draw(messages(bench))
+            accepted.extend(e for e in bench.send(kind, serialized) if e['accepted'])
+
+    throw()
+    assert accepted, 'no example moved the state: the property was never put to the test'
