@@ -26,7 +26,7 @@ from andor_planner.journal import read_journal
 from andor_planner.planner import Item, Planner
 from andor_planner.session import replay
 
-from process_harness import localhost_ros, PlannerProcess, ros_environment, unique_namespace
+from reliability_harness import localhost_ros, PlannerProcess, ros_environment, unique_namespace
 from ros_harness import as_json, Probe, subprocess_domain
 
 SEED = 20260614

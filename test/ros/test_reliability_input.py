@@ -9,22 +9,20 @@ from __future__ import annotations
 
 import json
 import struct
-import threading
 
 from hypothesis import given, HealthCheck, Phase, settings, strategies as st
 import pytest
-from rclpy.node import Node
-from std_msgs.msg import String
 
 from andor_planner.generate import write_table
 from andor_planner.graph import load_graph
 from andor_planner.planner import HYPERARC, NODE
-from andor_planner.planner_node import report_payload, REPORT_QOS
+from andor_planner.planner_node import report_payload
 from andor_planner.problems import ReportFormatError
 from andor_planner.reports import MAX_REPORT_BYTES, MAX_REPORT_ITEMS
 from andor_planner.session import Session
 
-from ros_harness import assert_probe_matches, ExpectedState, Probe, TIMEOUT
+from reliability_harness import add_to, EventLog
+from ros_harness import assert_probe_matches, ExpectedState, Probe
 
 SOURCE = {NODE: 'solved_nodes', HYPERARC: 'solved_hyperarcs'}
 
@@ -34,37 +32,13 @@ def cdr(data: bytes) -> bytes:
     return b'\x00\x01\x00\x00' + struct.pack('<I', len(data) + 1) + data + b'\x00'
 
 
-class EventLog(Node):
-    """Every event the planner sends, with a queue as deep as the planner's (a list of a
-    thousand items is a thousand events at once)."""
-
-    def __init__(self, planner: str = '/andor_planner', **kwargs):
-        super().__init__('event_log', **kwargs)
-        self.events: list[dict] = []
-        self.changed = threading.Condition()
-        self.create_subscription(String, f'{planner}/events', self._on_event, REPORT_QOS)
-
-    def _on_event(self, msg: String) -> None:
-        with self.changed:
-            self.events.append(json.loads(msg.data))
-            self.changed.notify_all()
-
-    def wait_count(self, count: int, what: str) -> list[dict]:
-        with self.changed:
-            if not self.changed.wait_for(lambda: len(self.events) >= count, TIMEOUT):
-                raise AssertionError(f'{what}: {len(self.events)} events, waited for {count}')
-            return list(self.events)
-
-
 class Bench:
     """A planner node with a journal, a probe, an event log and the core's parallel run."""
 
     def __init__(self, ros, tmp_path):
         self.top = write_table(str(tmp_path / 'graph'), 2, hierarchical=True)
         ros.planner(graph_file=self.top, journal_file=str(tmp_path / 'journal.jsonl'))
-        self.log = EventLog(context=ros.context)
-        ros.spinner.add(self.log)
-        ros._nodes.append(self.log)        # destroyed with the test's other nodes
+        self.log = add_to(ros, EventLog(context=ros.context))
         self.probe: Probe = ros.probe()
         self.log.wait_count(0, 'connected')
         self.expected = ExpectedState(Session(load_graph(self.top)))

@@ -13,60 +13,24 @@ import os
 import shutil
 import stat
 import sys
-import threading
-from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
 from rcl_interfaces.msg import Log
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from andor_planner.generate import write_table
 from andor_planner.graph import load_graph
 from andor_planner.journal import read_journal, SCHEMA_JOURNAL
-from andor_planner.planner import HYPERARC, NODE
 from andor_planner.session import Session
 
-from process_harness import localhost_ros, PlannerProcess, ros_environment, unique_namespace
-from ros_harness import assert_probe_matches, ExpectedState, Probe, subprocess_domain, \
-    TIMEOUT
-
-SOURCE = {NODE: 'solved_nodes', HYPERARC: 'solved_hyperarcs'}
-
-
-class LogRecorder(Node):
-    """Records what nodes of this process log (on /rosout)."""
-
-    def __init__(self, **kwargs):
-        super().__init__('log_recorder', **kwargs)
-        self.records: list[Log] = []
-        self.changed = threading.Condition()
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(Log, '/rosout', self._on_log, qos)
-
-    def _on_log(self, msg: Log) -> None:
-        with self.changed:
-            self.records.append(msg)
-            self.changed.notify_all()
-
-    def wait_for(self, text: str, level: int) -> Log:
-        def found() -> Optional[Log]:
-            return next((r for r in self.records if text in r.msg and r.level == level), None)
-        with self.changed:
-            if not self.changed.wait_for(found, TIMEOUT):
-                raise AssertionError(f'no log line at level {level} with {text!r}: '
-                                     + '\n'.join(r.msg for r in self.records))
-            return found()
+from reliability_harness import (add_to, localhost_ros, LogRecorder, PlannerProcess,
+                                 ros_environment, unique_namespace)
+from ros_harness import assert_probe_matches, ExpectedState, Probe, subprocess_domain
 
 
 @pytest.fixture
-def logs(ros):
-    recorder = LogRecorder(context=ros.context)
-    ros.spinner.add(recorder)
-    ros._nodes.append(recorder)     # destroyed with the test's other nodes
-    return recorder
+def logs(ros) -> LogRecorder:
+    return add_to(ros, LogRecorder(context=ros.context))
 
 
 def table(tmp_path, legs: int = 2) -> str:

@@ -1,4 +1,5 @@
-"""The node as a separate process, for the reliability tests: started, killed, restarted.
+"""Helpers of the reliability tests: recorders of events and log lines, and the node as a
+separate process, started, killed and restarted.
 
 Every process gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a ROS domain of the test's own
 (`ros_harness.subprocess_domain`), ROS_LOG_DIR in the test's tmp folder and a session of its
@@ -10,20 +11,85 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import json
 import os
 import signal
 import subprocess
 import sys
 import sysconfig
+import threading
 from typing import Iterator, Optional
 
 import rclpy
+from rcl_interfaces.msg import Log
 from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
 
-from ros_harness import Probe, Spinner
+from andor_planner.planner_node import REPORT_QOS
+
+from ros_harness import PLANNER, Probe, Spinner, TIMEOUT
 
 _namespaces = itertools.count()
 STOP_TIMEOUT = 20.0
+
+
+class EventLog(Node):
+    """Every event the planner sends, with a queue as deep as the planner's (a list of a
+    thousand items is a thousand events at once; the probe's queue holds 100)."""
+
+    def __init__(self, planner: str = PLANNER, **kwargs):
+        super().__init__('event_log', **kwargs)
+        self.events: list[dict] = []
+        self.changed = threading.Condition()
+        self.create_subscription(String, f'{planner}/events', self._on_event, REPORT_QOS)
+
+    def _on_event(self, msg: String) -> None:
+        with self.changed:
+            self.events.append(json.loads(msg.data))
+            self.changed.notify_all()
+
+    def wait_count(self, count: int, what: str) -> list[dict]:
+        """Wait until `count` events have come; return all of them."""
+        with self.changed:
+            if not self.changed.wait_for(lambda: len(self.events) >= count, TIMEOUT):
+                raise AssertionError(f'{what}: {len(self.events)} events, waited for {count}')
+            return list(self.events)
+
+
+class LogRecorder(Node):
+    """Records what the nodes of this process log (on /rosout)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('log_recorder', **kwargs)
+        self.records: list[Log] = []
+        self.changed = threading.Condition()
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(Log, '/rosout', self._on_log, qos)
+
+    def _on_log(self, msg: Log) -> None:
+        with self.changed:
+            self.records.append(msg)
+            self.changed.notify_all()
+
+    def wait_for(self, text: str, level: int) -> Log:
+        """The first line at `level` that contains `text` (waits for it)."""
+        def found() -> Optional[Log]:
+            return next((r for r in self.records if text in r.msg and r.level == level), None)
+        with self.changed:
+            if not self.changed.wait_for(found, TIMEOUT):
+                raise AssertionError(f'no log line at level {level} with {text!r}: '
+                                     + '\n'.join(r.msg for r in self.records))
+            return found()
+
+
+def add_to(ros, node: Node) -> Node:
+    """Spin `node` with the in-process test's nodes; it is destroyed with them."""
+    ros.spinner.add(node)
+    ros._nodes.append(node)
+    return node
 
 
 def unique_namespace(tag: str = 'rel') -> str:
