@@ -186,10 +186,15 @@ class LocalhostRos:
             probe.wait_connected()
         return probe
 
+    def add(self, node: Node) -> Node:
+        """Spin another node of this context; it is destroyed on close."""
+        self._probes.append(self.spinner.add(node))
+        return node
+
     def close(self) -> None:
         self.spinner.stop()
-        for probe in self._probes:
-            probe.destroy_node()
+        for node in self._probes:
+            node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
 
