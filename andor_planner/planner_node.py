@@ -56,6 +56,8 @@ EVENTS_QUEUE_DEPTH = REPORT_QUEUE_DEPTH
 #: Rejections logged one by one in a second; beyond this they are counted (all are on
 #: ~/events), so a flood of junk cannot turn into a flood of log lines.
 REJECTIONS_LOGGED_PER_SECOND = 20
+#: Seconds a thread holds the interpreter before another may run (Python's default: 0.005).
+GIL_SWITCH_INTERVAL = 0.001
 #: Reports the worker applies in one go (one journal fsync, one state publication): bounds
 #: the delay a batch adds to the answer of its first report.
 MAX_BATCH = 100
@@ -738,6 +740,10 @@ def ignore_late_interrupts() -> None:
 
 def main(args: Optional[list[str]] = None) -> int:
     """Run the planner node until SIGINT/SIGTERM; exit 1 on a configuration error."""
+    # Two threads share the interpreter here (the executor takes reports, the worker
+    # applies them), and a hand-over between them waits up to the switch interval: 5 ms by
+    # default, which under load was most of a report's latency.
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     rclpy.init(args=args)
     try:
         node = PlannerNode()

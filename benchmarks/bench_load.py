@@ -28,8 +28,10 @@ ROS domain of the benchmark's own, logs in a temporary folder):
 Printed per rate: reports sent per second (sustained: all reports over the sending time),
 the node's answers per second, lost reports (sent without an event), order and final-state
 checks, the latency from sending an accepted report to receiving a ``~/feasible`` that
-includes it (median, p99, max; CLOCK_MONOTONIC is shared by the processes), and the
-``~/get_plan`` round trips during the load.
+includes it (median, p99, max; measured in the publisher, which listens to ``~/feasible``
+only), and the ``~/get_plan`` round trips of the monitor during the load (median/max and the
+number of calls). At the 5000/s target the publisher sends as fast as the node lets it: it
+waits for ``~/feasible`` twice a play, so the sustained rate is the node's capacity.
 """
 from __future__ import annotations
 
@@ -60,7 +62,8 @@ from andor_planner.documents import dumps, feasible_document  # noqa: E402
 from andor_planner.generate import write_table  # noqa: E402
 from andor_planner.graph import load_graph  # noqa: E402
 from andor_planner.planner import HYPERARC, NODE  # noqa: E402
-from andor_planner.planner_node import LATCHED_QOS, REPORT_QOS  # noqa: E402
+from andor_planner.planner_node import (GIL_SWITCH_INTERVAL, LATCHED_QOS,  # noqa: E402
+                                        REPORT_QOS)
 from andor_planner.session import Session  # noqa: E402
 
 PLANNER = '/andor_planner'
@@ -385,6 +388,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--domain', type=int, default=180 + os.getpid() % 50,
                         help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    # As in the node: the receiving thread must not wait 5 ms for the sending one, or the
+    # latency measured would be this script's own.
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     if args.publisher:
         return run_publisher(args)
     results = []
