@@ -273,7 +273,10 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
         if not (monitor.wait(lambda: monitor.last_feasible is not None, TIMEOUT)
                 and monitor.get_plan.wait_for_service(timeout_sec=TIMEOUT)):
             raise SystemExit('monitor: the planner node did not come up')
+        deadline = time.monotonic() + TIMEOUT
         while monitor.count_publishers(f'{PLANNER}/events') == 0:
+            if time.monotonic() > deadline:
+                raise SystemExit('monitor: no ~/events publisher')
             time.sleep(0.05)
         log = os.path.join(folder, f'sent-{rate}.json')
         publisher = subprocess.Popen(
