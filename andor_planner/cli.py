@@ -164,6 +164,9 @@ def cmd_simulate(args) -> int:
     session = Session(graph, _agents(args), auto_solve_parents=args.auto_solve_parents,
                       lower_leaves=args.lower_leaves, journal_file=args.journal,
                       log=lambda message: print(message, file=sys.stderr))
+    if session.journal_error:
+        session.close()
+        raise _Failure(f'{session.journal_error}; fix the path or leave out --journal')
     planner = session.planner
     rng = random.Random(args.seed)
     step = 0

@@ -200,6 +200,12 @@ def replay(planner: Planner, entries, log: Callable[[str], None]) -> int:
                 log(f'journal line {number}: {_excerpt(json.dumps(entry))} has a name, graph '
                     'or agent that is not a string; skipped')
                 continue
+            if agent is not None and agent not in planner.agents.agents:
+                # Who did it is a record, not part of the state: an agent that left the
+                # agents file since must not make the state diverge from what was accepted.
+                log(f'journal line {number}: agent {agent!r} is no longer known; the report '
+                    'is replayed without it')
+                agent = None
             outcome = planner.report(entry['kind'], name, scope, agent)
             if not outcome.accepted:
                 log(f'journal line {number}: {entry.get("kind")} {entry.get("name")} was '

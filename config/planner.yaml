@@ -21,5 +21,10 @@ andor_planner:
     journal_file: ""
     # Publish the Graphviz DOT of the state on ~/graph_dot.
     publish_dot: true
+    # Least seconds between two publications of the latched state (bursts of reports cost
+    # one publication; the latest state always goes out). 0: after every change.
+    publish_period: 0.005
+    # The same for ~/graph_dot, which is large and slow to build.
+    dot_period: 0.5
     # Seconds between two /diagnostics messages (0.1 to 60).
     diagnostics_period: 1.0

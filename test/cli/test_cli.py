@@ -170,3 +170,12 @@ def test_help_explains_each_command():
         assert command in out.stdout
     sim = andor('simulate', '--help').stdout
     assert '--lower-leaves' in sim and '--seed' in sim and 'cheapest' in sim
+
+
+def test_simulate_with_an_unwritable_journal_says_so(tmp_path, flat1):
+    blocker = tmp_path / 'file'
+    blocker.write_text('not a folder')
+    out = andor('simulate', flat1, '--journal', str(blocker / 'run.jsonl'))
+    assert out.returncode == 1
+    assert 'Not a directory' in out.stderr and 'leave out --journal' in out.stderr
+    assert 'Traceback' not in out.stderr

@@ -786,3 +786,15 @@ def test_depth_is_unlimited_for_the_planner(tmp_path):
         while planner.history:
             planner.undo()
         assert names(planner) == [(N, 'x')]
+
+
+def test_replay_keeps_a_report_whose_agent_left_the_agents_file(tmp_path, table2):
+    journal = str(tmp_path / 'j.jsonl')
+    first = Session(table2, AgentConfig(extra_agents=('helper',)), journal_file=journal)
+    assert first.submit(NODE, '{"name": "Plate_initPose", "agent": "helper"}')[0].accepted
+    first.close()
+    notes = []
+    again = Session(table2, AgentConfig(), journal_file=journal, log=notes.append)
+    assert again.replayed == 1
+    assert 'Plate_initPose' not in [i.name for i, _ in again.planner.feasible()]
+    assert any("'helper' is no longer known" in n for n in notes)
