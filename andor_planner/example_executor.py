@@ -17,14 +17,13 @@ import sys
 from typing import Optional
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.timer import Timer
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
 # The planner's own profiles: latched outputs arrive on joining, reports are kept.
-from .planner_node import ignore_late_interrupts, LATCHED_QOS, REPORT_QOS
+from .planner_node import LATCHED_QOS, REPORT_QOS, spin_until_shutdown
 
 
 def split_scoped_name(scoped: str) -> tuple[str, str]:
@@ -146,16 +145,12 @@ def main(argv: Optional[list[str]] = None) -> int:
     rclpy.init(args=argv)
     node = ExampleExecutor(args.agent, args.delay, args.planner, args.confirm_states,
                            args.exit_when_solved)
-    try:
+
+    def spin() -> None:
         while rclpy.ok() and not node.done:
             rclpy.spin_once(node, timeout_sec=0.5)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        ignore_late_interrupts()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+
+    return spin_until_shutdown(node, spin)
 
 
 if __name__ == '__main__':

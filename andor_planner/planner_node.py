@@ -761,8 +761,17 @@ def main(args: Optional[list[str]] = None) -> int:
         ignore_late_interrupts()
         rclpy.try_shutdown()
         return 0
+    return spin_until_shutdown(node, lambda: rclpy.spin(node))
+
+
+def spin_until_shutdown(node: Node, spin: Callable[[], None]) -> int:
+    """Run `spin` until it returns or SIGINT/SIGTERM ends it, then clean up; return 0.
+
+    The one shutdown path of every node in the package: a signal is an ordinary end, not
+    an error, and must leave no traceback and exit code 0.
+    """
     try:
-        rclpy.spin(node)
+        spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # noqa: B902
