@@ -15,8 +15,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
-import sysconfig
 import threading
 from typing import Iterator, Optional
 
@@ -29,9 +27,10 @@ from std_msgs.msg import String
 
 from andor_planner.planner_node import REPORT_QOS
 
-from ros_harness import PLANNER, Probe, Spinner, TIMEOUT
+from ros_harness import entry_point, PLANNER, Probe, Spinner, TIMEOUT
+# Re-exported: the reliability tests take all their subprocess helpers from here.
+from ros_harness import ros_environment, unique_namespace  # noqa: F401
 
-_namespaces = itertools.count()
 STOP_TIMEOUT = 20.0
 
 
@@ -92,25 +91,6 @@ def add_to(ros, node: Node) -> Node:
     return node
 
 
-def unique_namespace(tag: str = 'rel') -> str:
-    return f'/{tag}{os.getpid()}_{next(_namespaces)}'
-
-
-def planner_command() -> list[str]:
-    """The venv's `planner_node` console script (what a user runs)."""
-    script = os.path.join(sysconfig.get_path('scripts'), 'planner_node')
-    if os.access(script, os.X_OK):
-        return [script]
-    return [sys.executable, '-m', 'andor_planner.planner_node']
-
-
-def ros_environment(tmp_path, domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain),
-               ROS_LOG_DIR=str(tmp_path / 'ros_log'))
-    return env
-
-
 class PlannerProcess:
     """One run of planner_node; its stderr goes to a file the test can read."""
 
@@ -119,7 +99,7 @@ class PlannerProcess:
                  name: str = 'planner_node'):
         self.namespace = namespace
         self.planner = f'{namespace}/andor_planner'
-        command = list(prefix or []) + planner_command() + [
+        command = list(prefix or []) + entry_point('planner_node') + [
             '--ros-args', '-r', f'__ns:={namespace}']
         for key, value in parameters.items():
             command += ['-p', f'{key}:={_ros_value(value)}']

@@ -7,6 +7,8 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import sys
+import sysconfig
 import threading
 import time
 from typing import Callable, Optional
@@ -30,6 +32,38 @@ from andor_planner.session import Session
 TIMEOUT = 20.0
 PLANNER = '/andor_planner'
 _domains = itertools.count()
+
+
+_namespaces = itertools.count()
+#: The folder holding the package under test (for PYTHONPATH of a child process).
+SOURCE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(
+    __import__('andor_planner').__file__)))
+
+
+def unique_namespace(tag: str = 'test') -> str:
+    """A namespace no other test (or test run) uses, for a node started in a subprocess."""
+    return f'/{tag}{os.getpid()}_{next(_namespaces)}'
+
+
+def entry_point(name: str) -> list[str]:
+    """The console script a user runs, or the same main() through ``python -m``."""
+    script = os.path.join(sysconfig.get_path('scripts'), name)
+    if os.access(script, os.X_OK):
+        return [script]
+    return [sys.executable, '-m', f'andor_planner.{name}']
+
+
+def ros_environment(tmp_path, domain: int, run_source: bool = False) -> dict[str, str]:
+    """The environment of a ROS subprocess: discovery on this machine only, its own domain,
+    logs in tmp_path; with `run_source`, the code under test even where an older copy is
+    installed."""
+    env = dict(os.environ)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain),
+               ROS_LOG_DIR=str(tmp_path / 'ros_log'))
+    if run_source:
+        env['PYTHONPATH'] = os.pathsep.join(filter(None, [SOURCE_PARENT,
+                                                          env.get('PYTHONPATH')]))
+    return env
 
 
 def subprocess_domain() -> int:

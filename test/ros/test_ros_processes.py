@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import importlib.metadata
-import itertools
 import json
 import os
 import signal
@@ -22,39 +21,14 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
-import andor_planner
 from andor_planner.graph import load_graph
 from andor_planner.session import Session
 from andor_planner.share import default_graph_path
 
-from ros_harness import ExpectedState, Probe, Spinner, subprocess_domain, TIMEOUT
+from ros_harness import (entry_point, ExpectedState, Probe, ros_environment, Spinner,
+                         subprocess_domain, TIMEOUT, unique_namespace)
 
-SOURCE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(andor_planner.__file__)))
 SIGNAL_TIMEOUT = 20.0
-_namespaces = itertools.count()
-
-
-def unique_namespace() -> str:
-    return f'/test{os.getpid()}_{next(_namespaces)}'
-
-
-def entry_point(name: str) -> list[str]:
-    """The console script a user runs, or the same main() through ``python -m``."""
-    script = os.path.join(sysconfig.get_path('scripts'), name)
-    if os.access(script, os.X_OK):
-        return [script]
-    return [sys.executable, '-m', f'andor_planner.{name}']
-
-
-def ros_environment(tmp_path, domain: int, run_source: bool = True) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain),
-               ROS_LOG_DIR=str(tmp_path / 'ros_log'))
-    if run_source:
-        # The code under test, even where an older copy is installed.
-        env['PYTHONPATH'] = os.pathsep.join(filter(None, [SOURCE_PARENT,
-                                                          env.get('PYTHONPATH')]))
-    return env
 
 
 class Processes:
@@ -131,7 +105,7 @@ def replay_events(events: list[dict]) -> ExpectedState:
 
 def test_example_executor_plays_the_shipped_example_across_processes(processes, tmp_path):
     domain = subprocess_domain()
-    env = ros_environment(tmp_path, domain)
+    env = ros_environment(tmp_path, domain, run_source=True)
     namespace = unique_namespace()
     planner = processes.start('planner_node', entry_point('planner_node') + [
         '--ros-args', '-r', f'__ns:={namespace}'], env)
@@ -158,7 +132,7 @@ def test_example_executor_plays_the_shipped_example_across_processes(processes, 
 def test_a_broken_graph_file_stops_the_node_with_every_problem(processes, tmp_path):
     broken = tmp_path / 'broken.txt'
     broken.write_text('Broken 2 Root\nRoot 0\nLeaf -1\nh1 1 Root 1 -\nNope\n')
-    env = ros_environment(tmp_path, subprocess_domain())
+    env = ros_environment(tmp_path, subprocess_domain(), run_source=True)
     node = processes.start('planner_node', entry_point('planner_node') + [
         '--ros-args', '-p', f'graph_file:={broken}'], env)
     assert node.wait(timeout=60) != 0
