@@ -378,23 +378,12 @@ def check_description(desc: GraphDescription, problems: list[Problem]) -> None:
         if ':' in token.text:
             error(token, f'{what} name {token.text!r} contains ":", which separates graph '
                          'scopes; use another character such as "_"')
-    first_node: dict[str, NodeDecl] = {}
-    for node in desc.nodes:
-        if node.name in first_node:
-            error(node.token, f'node {node.name!r} is declared twice (first at line '
-                              f'{first_node[node.name].token.line}); rename one of them')
-        else:
-            first_node[node.name] = node
+    first_node: dict[str, NodeDecl] = _index_by_name(desc.nodes, 'node', error)
     if desc.root not in first_node:
         error(desc.root_token, f'the root {desc.root!r} named in the header is not declared '
                                'as a node; add "' + desc.root + ' 0" to the node list')
-    first_arc: dict[str, ArcDecl] = {}
+    _index_by_name(desc.arcs, 'hyper-arc', error)
     for arc in desc.arcs:
-        if arc.name in first_arc:
-            error(arc.token, f'hyper-arc {arc.name!r} is declared twice (first at line '
-                             f'{first_arc[arc.name].token.line}); rename one of them')
-        else:
-            first_arc[arc.name] = arc
         if arc.parent not in first_node:
             error(arc.parent_token, f'hyper-arc {arc.name!r} has parent {arc.parent!r}, '
                                     'which is not a declared node' + _hint(arc.parent,
@@ -417,6 +406,18 @@ def check_description(desc: GraphDescription, problems: list[Problem]) -> None:
         return
     _check_unreachable(desc, first_node, warning)
     _check_shared_children(desc, first_node, warning)
+
+
+def _index_by_name(decls, what: str, error) -> dict:
+    """Name -> first declaration; every later declaration of a name is an error."""
+    first: dict = {}
+    for decl in decls:
+        if decl.name in first:
+            error(decl.token, f'{what} {decl.name!r} is declared twice (first at line '
+                              f'{first[decl.name].token.line}); rename one of them')
+        else:
+            first[decl.name] = decl
+    return first
 
 
 def producers_by_parent(desc: GraphDescription) -> dict[str, list[ArcDecl]]:
