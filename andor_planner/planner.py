@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import heapq
+import itertools
 from typing import Iterable, Iterator, NamedTuple, Optional, Union
 
 from .agents import AgentConfig
@@ -792,18 +793,12 @@ class Planner:
                 queued.add(r)
                 heappush(heap, -r)
 
-        for n in changed_nodes:
+        for n in itertools.chain(changed_nodes, self._dirty_nodes):
             push_down(n)
             for a in producers[n]:
                 push_down(n_nodes + a)
-        for a in changed_arcs:
+        for a in itertools.chain(changed_arcs, self._dirty_arcs):
             push_down(n_nodes + a)
-        for a in self._dirty_arcs:
-            push_down(n_nodes + a)
-        for n in self._dirty_nodes:
-            push_down(n)
-            for a in producers[n]:
-                push_down(n_nodes + a)
         while heap:
             item = at_rank[-heappop(heap)]
             if item < n_nodes:
