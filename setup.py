@@ -28,8 +28,8 @@ setup(
     entry_points={
         'console_scripts': [
             'andor = andor_planner.cli:main',
-            'planner_node = andor_planner.planner_node:main',
-            'example_executor = andor_planner.example_executor:main',
+            'planner_node = andor_planner.ros.planner_node:main',
+            'example_executor = andor_planner.ros.example_executor:main',
         ],
     },
 )

@@ -12,15 +12,15 @@ import sys
 from typing import Optional, Sequence
 
 from . import __version__
-from .agents import AgentConfig, AgentsFileError, load_agents_file
-from .documents import cost_json, dumps, item_json, plan_document
-from .dot import to_dot
-from .generate import write_table
-from .graph import check_graph, TaskGraph
-from .journal import read_journal
-from .planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Planner
-from .problems import AndOrError, JournalError
-from .session import replay, Session
+from .core.agents import AgentConfig, AgentsFileError, load_agents_file
+from .core.documents import cost_json, dumps, item_json, plan_document
+from .core.dot import to_dot
+from .core.generate import write_table
+from .core.graph import check_graph, TaskGraph
+from .core.journal import read_journal
+from .core.planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Planner
+from .core.problems import AndOrError, JournalError
+from .core.session import replay, Session
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 

@@ -31,8 +31,8 @@ HIERARCHICAL = (10, 1000)
 def measure(path: str, lower_leaves: str) -> dict:
     """Run in a child: load, first feasible set, full cheapest run."""
     import tracemalloc
-    from andor_planner.graph import load_graph
-    from andor_planner.planner import NODE, Planner
+    from andor_planner.core.graph import load_graph
+    from andor_planner.core.planner import NODE, Planner
 
     # Peak memory of loading, traced in a first pass (tracing slows allocation down).
     tracemalloc.start()
@@ -92,7 +92,7 @@ def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == '--child':
         print(json.dumps(measure(sys.argv[2], sys.argv[3])))
         return
-    from andor_planner.generate import write_table
+    from andor_planner.core.generate import write_table
     print(f'python {sys.version.split()[0]}, {os.cpu_count()} cpus, {os.uname().machine}')
     print(f'{"case":<34} {"inst":>5} {"nodes":>6} {"arcs":>6} {"load+1st":>9} '
           f'{"steps":>6} {"ms/rep":>9} {"worst":>8} {"run ms":>9} {"load MiB":>8} '

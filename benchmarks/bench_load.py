@@ -58,13 +58,13 @@ from rclpy.node import Node  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from andor_planner.documents import dumps, feasible_document  # noqa: E402
-from andor_planner.generate import write_table  # noqa: E402
-from andor_planner.graph import load_graph  # noqa: E402
-from andor_planner.planner import HYPERARC, NODE  # noqa: E402
-from andor_planner.planner_node import (GIL_SWITCH_INTERVAL, LATCHED_QOS,  # noqa: E402
-                                        REPORT_QOS)
-from andor_planner.session import Session  # noqa: E402
+from andor_planner.core.documents import dumps, feasible_document  # noqa: E402
+from andor_planner.core.generate import write_table  # noqa: E402
+from andor_planner.core.graph import load_graph  # noqa: E402
+from andor_planner.core.planner import HYPERARC, NODE  # noqa: E402
+from andor_planner.core.session import Session  # noqa: E402
+from andor_planner.ros.interface import LATCHED_QOS, REPORT_QOS  # noqa: E402
+from andor_planner.ros.planner_node import GIL_SWITCH_INTERVAL  # noqa: E402
 
 PLANNER = '/andor_planner'
 TOPIC = {NODE: 'solved_nodes', HYPERARC: 'solved_hyperarcs'}

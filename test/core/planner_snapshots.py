@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import textwrap
 
-from andor_planner.planner import Planner
+from andor_planner.core.planner import Planner
 
 
 def write_file(folder, name: str, text: str) -> str:

@@ -18,8 +18,8 @@ from typing import Optional
 
 import pytest
 
-from andor_planner.graph import load_graph
-from andor_planner.planner import FEASIBLE, HYPERARC, NODE, OPEN, Planner, SOLVED
+from andor_planner.core.graph import load_graph
+from andor_planner.core.planner import FEASIBLE, HYPERARC, NODE, OPEN, Planner, SOLVED
 
 from planner_snapshots import all_costs, snapshot, write_file
 

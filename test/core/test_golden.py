@@ -6,9 +6,9 @@ import shutil
 
 import pytest
 
-from andor_planner.generate import write_table
-from andor_planner.graph import load_graph
-from andor_planner.planner import HYPERARC, NODE, Planner
+from andor_planner.core.generate import write_table
+from andor_planner.core.graph import load_graph
+from andor_planner.core.planner import HYPERARC, NODE, Planner
 
 GRAPHS = os.path.join(os.path.dirname(__file__), '..', '..', 'graphs')
 N, H = NODE, HYPERARC

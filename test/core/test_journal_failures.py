@@ -10,11 +10,11 @@ from __future__ import annotations
 import errno
 import os
 
-from andor_planner.generate import write_table
-from andor_planner.graph import load_graph
-from andor_planner.journal import read_journal
-from andor_planner.planner import HYPERARC, NODE
-from andor_planner.session import Session
+from andor_planner.core.generate import write_table
+from andor_planner.core.graph import load_graph
+from andor_planner.core.journal import read_journal
+from andor_planner.core.planner import HYPERARC, NODE
+from andor_planner.core.session import Session
 
 from planner_snapshots import snapshot
 

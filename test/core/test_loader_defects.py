@@ -9,9 +9,9 @@ import re
 
 import pytest
 
-from andor_planner.graph import check_graph, load_graph
-from andor_planner.planner import HYPERARC, NODE, Planner
-from andor_planner.problems import GraphLoadError
+from andor_planner.core.graph import check_graph, load_graph
+from andor_planner.core.planner import HYPERARC, NODE, Planner
+from andor_planner.core.problems import GraphLoadError
 
 from planner_snapshots import write_file
 

@@ -14,10 +14,10 @@ import time
 
 import pytest
 
-from andor_planner.generate import connection_graph, flat_table, hierarchical_table
-from andor_planner.graph import check_graph
-from andor_planner.planner import Planner
-from andor_planner.problems import Problem
+from andor_planner.core.generate import connection_graph, flat_table, hierarchical_table
+from andor_planner.core.graph import check_graph
+from andor_planner.core.planner import Planner
+from andor_planner.core.problems import Problem
 
 #: Seconds one mutant may take (loading and a few planner steps); a hang fails the test.
 BUDGET = 2.0

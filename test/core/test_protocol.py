@@ -11,11 +11,11 @@ import sys
 
 import pytest
 
-from andor_planner.agents import AgentConfig, AgentsFileError, load_agents_file
-from andor_planner.generate import write_table
-from andor_planner.graph import load_graph
-from andor_planner.planner import HYPERARC, NODE, Planner
-from andor_planner.session import Session
+from andor_planner.core.agents import AgentConfig, AgentsFileError, load_agents_file
+from andor_planner.core.generate import write_table
+from andor_planner.core.graph import load_graph
+from andor_planner.core.planner import HYPERARC, NODE, Planner
+from andor_planner.core.session import Session
 
 from planner_snapshots import offered, snapshot, write_file
 
@@ -752,12 +752,12 @@ def test_journal_entries_of_the_wrong_type_are_skipped_on_replay(tmp_path):
 
 # ----------------------------------------------------------------------------------------
 # the boundary: the core never imports ROS
-CORE = ['agents', 'documents', 'generate', 'graph', 'graph_file', 'journal', 'planner',
-        'problems', 'reports', 'session']
+CORE = sorted(name[:-3] for name in os.listdir(os.path.join(
+    os.path.dirname(__file__), '..', '..', 'andor_planner', 'core')) if name.endswith('.py'))
 
 
 def test_the_planning_core_does_not_import_rclpy():
-    code = ('import sys\n' + ''.join(f'import andor_planner.{m}\n' for m in CORE)
+    code = ('import sys\n' + ''.join(f'import andor_planner.core.{m}\n' for m in CORE)
             + 'bad = sorted(m for m in sys.modules if m.split(".")[0] in '
               '("rclpy", "std_msgs", "std_srvs", "diagnostic_msgs"))\n'
               'print(bad)\n')

@@ -10,8 +10,8 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PACKAGE = os.path.join(ROOT, 'andor_planner')
-#: The only modules allowed to talk to ROS.
-ROS_FACES = {'planner_node.py', 'example_executor.py', 'share.py'}
+#: The planning core: nothing in it may talk to ROS (andor_planner/ros/ is the ROS face).
+CORE = os.path.join(PACKAGE, 'core')
 
 
 def _imports(path: str) -> set[str]:
@@ -27,16 +27,16 @@ def _imports(path: str) -> set[str]:
 
 
 def test_core_modules_never_import_ros():
-    core = [f for f in os.listdir(PACKAGE) if f.endswith('.py') and f not in ROS_FACES]
+    core = [f for f in os.listdir(CORE) if f.endswith('.py')]
     assert 'planner.py' in core and 'graph.py' in core
     for name in core:
-        ros = _imports(os.path.join(PACKAGE, name)) & {
+        ros = _imports(os.path.join(CORE, name)) & {
             'rclpy', 'std_msgs', 'std_srvs', 'diagnostic_msgs', 'ament_index_python'}
         assert not ros, f'{name} imports {ros}: the planning core must not depend on ROS'
 
 
 def test_importing_the_core_loads_no_rclpy():
-    code = ('import sys, andor_planner.cli, andor_planner.session, andor_planner.dot; '
+    code = ('import sys, andor_planner.cli, andor_planner.core.session, andor_planner.core.dot; '
             'print("rclpy" in sys.modules)')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=60, env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'))
@@ -64,7 +64,7 @@ def test_package_xml_is_format_3_with_a_valid_maintainer():
 
 
 def test_shipped_graphs_are_the_seed_example():
-    from andor_planner.graph import check_graph
+    from andor_planner.core.graph import check_graph
     graph, problems = check_graph(os.path.join(ROOT, 'graphs', 'TableAssembly.txt'))
     assert graph is not None and not problems
     assert [i.scope for i in graph.instances] == [

@@ -25,7 +25,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from andor_planner.planner_node import REPORT_QOS
+from andor_planner.ros.interface import REPORT_QOS
 
 from ros_harness import entry_point, PLANNER, Probe, Spinner, TIMEOUT
 # Re-exported: the reliability tests take all their subprocess helpers from here.

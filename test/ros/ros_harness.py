@@ -22,11 +22,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from andor_planner.documents import (assignments_document, dumps, event_document,
-                                     feasible_document, plan_document, scoped_name)
-from andor_planner.planner import HYPERARC, NODE
-from andor_planner.planner_node import LATCHED_QOS, PlannerNode, REPORT_QOS
-from andor_planner.session import Session
+from andor_planner.core.documents import (assignments_document, dumps, event_document,
+                                          feasible_document, plan_document, scoped_name)
+from andor_planner.core.planner import HYPERARC, NODE
+from andor_planner.ros.interface import LATCHED_QOS, REPORT_QOS
+from andor_planner.ros.planner_node import PlannerNode
+from andor_planner.core.session import Session
 
 #: Generous: discovery has been seen to take 2.5 s between processes on a loaded machine.
 TIMEOUT = 20.0
@@ -50,7 +51,7 @@ def entry_point(name: str) -> list[str]:
     script = os.path.join(sysconfig.get_path('scripts'), name)
     if os.access(script, os.X_OK):
         return [script]
-    return [sys.executable, '-m', f'andor_planner.{name}']
+    return [sys.executable, '-m', f'andor_planner.ros.{name}']
 
 
 def ros_environment(tmp_path, domain: int, run_source: bool = False) -> dict[str, str]:

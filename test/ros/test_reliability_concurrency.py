@@ -11,10 +11,10 @@ import json
 import math
 import threading
 
-from andor_planner.generate import write_table
-from andor_planner.graph import load_graph
-from andor_planner.planner import HYPERARC, NODE
-from andor_planner.session import Session
+from andor_planner.core.generate import write_table
+from andor_planner.core.graph import load_graph
+from andor_planner.core.planner import HYPERARC, NODE
+from andor_planner.core.session import Session
 
 from reliability_harness import add_to, EventLog
 from ros_harness import assert_probe_matches, ExpectedState, Probe, TIMEOUT

@@ -19,12 +19,12 @@ from typing import Optional
 
 from std_srvs.srv import Trigger
 
-from andor_planner.documents import feasible_document, plan_document
-from andor_planner.generate import write_table
-from andor_planner.graph import load_graph
-from andor_planner.journal import read_journal
-from andor_planner.planner import Item, Planner
-from andor_planner.session import replay
+from andor_planner.core.documents import feasible_document, plan_document
+from andor_planner.core.generate import write_table
+from andor_planner.core.graph import load_graph
+from andor_planner.core.journal import read_journal
+from andor_planner.core.planner import Item, Planner
+from andor_planner.core.session import replay
 
 from reliability_harness import localhost_ros, PlannerProcess, ros_environment, unique_namespace
 from ros_harness import as_json, Probe, subprocess_domain

@@ -13,13 +13,13 @@ import struct
 from hypothesis import given, HealthCheck, Phase, settings, strategies as st
 import pytest
 
-from andor_planner.generate import write_table
-from andor_planner.graph import load_graph
-from andor_planner.planner import HYPERARC, NODE
-from andor_planner.planner_node import report_payload
-from andor_planner.problems import ReportFormatError
-from andor_planner.reports import MAX_REPORT_BYTES, MAX_REPORT_ITEMS
-from andor_planner.session import Session
+from andor_planner.core.generate import write_table
+from andor_planner.core.graph import load_graph
+from andor_planner.core.planner import HYPERARC, NODE
+from andor_planner.ros.planner_node import report_payload
+from andor_planner.core.problems import ReportFormatError
+from andor_planner.core.reports import MAX_REPORT_BYTES, MAX_REPORT_ITEMS
+from andor_planner.core.session import Session
 
 from reliability_harness import add_to, EventLog
 from ros_harness import assert_probe_matches, ExpectedState, Probe

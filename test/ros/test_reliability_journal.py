@@ -18,10 +18,10 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
 from rcl_interfaces.msg import Log
 
-from andor_planner.generate import write_table
-from andor_planner.graph import load_graph
-from andor_planner.journal import read_journal, SCHEMA_JOURNAL
-from andor_planner.session import Session
+from andor_planner.core.generate import write_table
+from andor_planner.core.graph import load_graph
+from andor_planner.core.journal import read_journal, SCHEMA_JOURNAL
+from andor_planner.core.session import Session
 
 from reliability_harness import (add_to, localhost_ros, LogRecorder, PlannerProcess,
                                  ros_environment, unique_namespace)

@@ -15,11 +15,11 @@ import time
 
 from std_srvs.srv import Trigger
 
-from andor_planner.documents import feasible_document
-from andor_planner.generate import write_table
-from andor_planner.graph import load_graph
-from andor_planner.planner import HYPERARC, NODE
-from andor_planner.session import Session
+from andor_planner.core.documents import feasible_document
+from andor_planner.core.generate import write_table
+from andor_planner.core.graph import load_graph
+from andor_planner.core.planner import HYPERARC, NODE
+from andor_planner.core.session import Session
 
 from reliability_harness import (EventLog, localhost_ros, PlannerProcess, ros_environment,
                                  unique_namespace)

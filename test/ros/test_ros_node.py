@@ -13,14 +13,14 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
 from rclpy.parameter import Parameter
 
-from andor_planner.agents import load_agents_file
-from andor_planner.dot import to_dot
-from andor_planner.generate import write_table
-from andor_planner.graph import load_graph
-from andor_planner.planner import Item, NODE, HYPERARC, Planner
-from andor_planner.planner_node import PlannerConfigError, PlannerNode
-from andor_planner.session import Session
-from andor_planner.share import default_graph_path
+from andor_planner.core.agents import load_agents_file
+from andor_planner.core.dot import to_dot
+from andor_planner.core.generate import write_table
+from andor_planner.core.graph import load_graph
+from andor_planner.core.planner import Item, NODE, HYPERARC, Planner
+from andor_planner.ros.planner_node import PlannerConfigError, PlannerNode
+from andor_planner.core.session import Session
+from andor_planner.ros.share import default_graph_path
 
 from ros_harness import assert_probe_matches, ExpectedState, Probe
 

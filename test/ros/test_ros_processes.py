@@ -21,9 +21,9 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
-from andor_planner.graph import load_graph
-from andor_planner.session import Session
-from andor_planner.share import default_graph_path
+from andor_planner.core.graph import load_graph
+from andor_planner.core.session import Session
+from andor_planner.ros.share import default_graph_path
 
 from ros_harness import (entry_point, ExpectedState, Probe, ros_environment, Spinner,
                          subprocess_domain, TIMEOUT, unique_namespace)

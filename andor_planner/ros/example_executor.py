@@ -22,8 +22,8 @@ from rclpy.timer import Timer
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
-# The planner's own profiles: latched outputs arrive on joining, reports are kept.
-from .planner_node import LATCHED_QOS, REPORT_QOS, spin_until_shutdown
+from .interface import LATCHED_QOS, REPORT_QOS
+from .planner_node import spin_until_shutdown
 
 
 def split_scoped_name(scoped: str) -> tuple[str, str]:

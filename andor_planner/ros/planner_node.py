@@ -29,30 +29,23 @@ import rclpy.logging
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
-from .agents import AgentConfig, AgentsFileError, agent_config_from_dict, load_agents_file
-from .documents import (assignments_document, dumps, event_document, feasible_document,
-                        plan_document, scoped_name)
-from .dot import to_dot
-from .graph import check_graph, TaskGraph
-from .planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Outcome
-from .problems import ReportFormatError
-from .reports import MAX_REPORT_BYTES
-from .session import Session
+from ..core.agents import AgentConfig, AgentsFileError, agent_config_from_dict, load_agents_file
+from ..core.documents import (assignments_document, dumps, event_document, feasible_document,
+                              plan_document, scoped_name)
+from ..core.dot import to_dot
+from ..core.graph import check_graph, TaskGraph
+from ..core.planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Outcome
+from ..core.problems import ReportFormatError
+from ..core.reports import MAX_REPORT_BYTES
+from ..core.session import Session
+from .interface import (EVENTS_QOS, LATCHED_QOS, NODE_NAME, REPORT_QOS,
+                        REPORT_QUEUE_DEPTH)
 from .share import find_share_directory, ShareNotFoundError
 
-NODE_NAME = 'andor_planner'
-#: Keep-last depth of the report inputs: ten seconds of reports at 1000/s fit, so a burst
-#: while the node is busy (a graph switch, a slow journal disk) loses nothing.
-REPORT_QUEUE_DEPTH = 10000
-#: The events answer the reports one for one, so they get the same depth: a reliable
-#: keep-last writer drops its oldest sample when full, acknowledged or not, and a client
-#: counting its answers through a burst would miss some.
-EVENTS_QUEUE_DEPTH = REPORT_QUEUE_DEPTH
 #: Rejections logged one by one in a second; beyond this they are counted (all are on
 #: ~/events), so a flood of junk cannot turn into a flood of log lines.
 REJECTIONS_LOGGED_PER_SECOND = 20
@@ -61,17 +54,6 @@ GIL_SWITCH_INTERVAL = 0.001
 #: Reports the worker applies in one go (one journal fsync, one state publication): bounds
 #: the delay a batch adds to the answer of its first report.
 MAX_BATCH = 100
-
-#: Reliable, keep-last 1, transient_local: a subscriber that joins late gets the last state.
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPORT_QUEUE_DEPTH,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
 
 DEFAULT_HUMAN_SUFFIX = '_human'
 DEFAULT_HUMAN_AGENT = 'human'

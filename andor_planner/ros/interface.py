@@ -1,0 +1,76 @@
+"""The planner node's interface contract: its name, topic and service names, QoS profiles.
+
+The node, the example executor, the dashboard, the live command line and the tests all take
+names and profiles from here, so a topic is renamed or a profile changed in one place.
+Topic names are relative to the planner node (``~/`` in the node, ``<planner>/`` in a
+client); `planner_topic` builds the absolute name a client uses.
+"""
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: The planner node's default name (its private namespace is ``/andor_planner``).
+NODE_NAME = 'andor_planner'
+DEFAULT_PLANNER = '/' + NODE_NAME
+
+# Reports in (std_msgs/String: a name, {"name", "graph", "agent"} or a list).
+SOLVED_NODES = 'solved_nodes'
+SOLVED_HYPERARCS = 'solved_hyperarcs'
+# Latched state out (std_msgs/String).
+FEASIBLE = 'feasible'
+ASSIGNMENTS = 'assignments'
+GRAPH_DOT = 'graph_dot'
+NEXT_ACTION = 'next_action'          # per agent: <agent>/next_action
+# Answers out (std_msgs/String JSON, one per report item, undo and reset).
+EVENTS = 'events'
+DIAGNOSTICS = '/diagnostics'
+# Services (std_srvs/Trigger, JSON in `message`).
+GET_PLAN = 'get_plan'
+UNDO = 'undo'
+RESET = 'reset'
+
+#: The report topics and the report kind each carries.
+REPORT_TOPICS = {SOLVED_NODES: 'node', SOLVED_HYPERARCS: 'hyperarc'}
+
+#: Keep-last depth of the report inputs: ten seconds of reports at 1000/s fit, so a burst
+#: while the node is busy (a graph switch, a slow journal disk) loses nothing.
+REPORT_QUEUE_DEPTH = 10000
+#: The events answer the reports one for one, so they get the same depth: a reliable
+#: keep-last writer drops its oldest sample when full, acknowledged or not, and a client
+#: counting its answers through a burst would miss some.
+EVENTS_QUEUE_DEPTH = REPORT_QUEUE_DEPTH
+
+#: Reliable, keep-last 1, transient_local: a subscriber that joins late gets the last state.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Reports: reliable and deep, so a burst is queued rather than dropped.
+REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPORT_QUEUE_DEPTH,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+#: Events: reliable, volatile (an answer is for who was listening when it was given).
+EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+DIAGNOSTICS_QOS = 10
+
+
+def next_action_topic(agent: str) -> str:
+    """The relative topic on which `agent`'s next action is latched."""
+    return f'{agent}/{NEXT_ACTION}'
+
+
+def planner_topic(planner: str, topic: str) -> str:
+    """The absolute name of one of the planner's topics or services, as a client uses it:
+    ``planner_topic('/andor_planner', FEASIBLE)`` is ``/andor_planner/feasible``."""
+    if topic.startswith('/'):
+        return topic
+    planner = planner.rstrip('/') or ''
+    if planner and not planner.startswith('/'):
+        planner = '/' + planner
+    return f'{planner}/{topic}'
+
+
+def private(topic: str) -> str:
+    """The node-relative form (``~/feasible``) of a topic or service name."""
+    return topic if topic.startswith('/') else f'~/{topic}'
