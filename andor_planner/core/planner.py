@@ -29,6 +29,7 @@ from typing import Iterable, Iterator, NamedTuple, Optional, Union
 from .agents import AgentConfig
 from .graph import TaskGraph
 from .graph_file import Cost
+from .outcomes import Outcome
 
 OPEN, FEASIBLE, SOLVED = 0, 1, 2
 INF = float('inf')
@@ -46,19 +47,6 @@ class Item:
     id: int
     scope: str
     name: str
-
-
-@dataclass(frozen=True, slots=True)
-class Outcome:
-    """What became of one report (or undo/reset)."""
-
-    accepted: bool
-    action: str              # 'node', 'hyperarc', 'undo', 'reset'
-    name: str
-    scope: Optional[str]
-    reason: str
-    agent: Optional[str] = None
-    effects: tuple[str, ...] = ()
 
 
 class PlanStep(NamedTuple):
