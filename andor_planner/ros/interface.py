@@ -16,6 +16,10 @@ DEFAULT_PLANNER = '/' + NODE_NAME
 # Reports in (std_msgs/String: a name, {"name", "graph", "agent"} or a list).
 SOLVED_NODES = 'solved_nodes'
 SOLVED_HYPERARCS = 'solved_hyperarcs'
+#: A hyper-arc an agent tried and could not do (same payloads, plus an optional "reason").
+FAILED_HYPERARCS = 'failed_hyperarcs'
+#: An agent leaves or comes back: {"agent": .., "available": true|false, "reason": ..}.
+AGENT_AVAILABILITY = 'agent_availability'
 # Latched state out (std_msgs/String).
 FEASIBLE = 'feasible'
 ASSIGNMENTS = 'assignments'
