@@ -13,12 +13,15 @@ from typing import Optional, Sequence
 
 from . import __version__
 from .core.agents import AgentConfig, AgentsFileError, load_agents_file
-from .core.documents import cost_json, dumps, item_json, plan_document
+from .core.costs import cost_json, format_cost
+from .core.documents import dumps, item_json, plan_document
 from .core.dot import to_dot
 from .core.generate import write_table
 from .core.graph import check_graph, TaskGraph
 from .core.journal import read_journal
-from .core.planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Planner
+from .core.items import HYPERARC, LOWER_LEAVES_MODES, NODE
+from .core.planner import Planner
+from .core.policy import POLICIES
 from .core.problems import AndOrError, JournalError
 from .core.session import replay, Session
 
@@ -30,9 +33,7 @@ class _Failure(Exception):
 
 
 def _fmt(cost) -> str:
-    value = cost_json(cost)
-    return 'null' if value is None else f'{value:g}' if isinstance(value, float) else str(
-        value)
+    return 'null' if cost_json(cost) is None else format_cost(cost)
 
 
 def _load(path: str, quiet: bool = False) -> TaskGraph:
@@ -150,15 +151,6 @@ def cmd_plan(args) -> int:
     return EXIT_OK
 
 
-def _choose(policy: str, feasible: list, rng: random.Random):
-    if policy == 'random':
-        return rng.choice(feasible) if feasible else None
-    costed = [(item, cost) for item, cost in feasible if cost is not None]
-    if not costed:
-        return None
-    return min(costed, key=lambda ic: (ic[1], ic[0].kind != NODE, ic[0].id))
-
-
 def cmd_simulate(args) -> int:
     graph = _load(args.file, quiet=args.json)
     session = Session(graph, _agents(args), auto_solve_parents=args.auto_solve_parents,
@@ -173,7 +165,7 @@ def cmd_simulate(args) -> int:
     limit = 4 * (len(graph.nodes) + len(graph.arcs)) + 10
     while not planner.solved and not planner.dead_end and step < limit:
         feasible = planner.feasible()
-        choice = _choose(args.policy, feasible, rng)
+        choice = POLICIES[args.policy](feasible, rng)
         if choice is None:
             break
         item, _ = choice

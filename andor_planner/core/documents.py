@@ -6,11 +6,13 @@ contains the item.
 """
 from __future__ import annotations
 
-from fractions import Fraction
 import json
 from typing import Optional
 
-from .planner import HYPERARC, Item, NODE, Outcome, PlanStep, Planner
+from .costs import cost_json
+from .items import HYPERARC, Item, NODE, PlanStep
+from .outcomes import Outcome
+from .view import PlannerView
 
 SCHEMA_FEASIBLE = 'andor_planner/feasible/1'
 SCHEMA_PLAN = 'andor_planner/plan/1'
@@ -18,16 +20,7 @@ SCHEMA_ASSIGNMENTS = 'andor_planner/assignments/1'
 SCHEMA_EVENT = 'andor_planner/event/1'
 
 
-def cost_json(value) -> Optional[float]:
-    """A cost as JSON: exact ints stay ints, decimals become floats, no solution is null."""
-    if value is None or value == float('inf'):
-        return None
-    if isinstance(value, Fraction):
-        return int(value) if value.denominator == 1 else float(value)
-    return value
-
-
-def item_json(planner: Planner, item: Item, cost) -> dict:
+def item_json(planner: PlannerView, item: Item, cost) -> dict:
     """One offered node or hyper-arc."""
     out = {'kind': item.kind, 'graph': item.scope, 'name': item.name,
            'cost': cost_json(cost)}
@@ -48,7 +41,7 @@ def step_json(step: PlanStep) -> dict:
     return out
 
 
-def _status(planner: Planner, plan: list[PlanStep]) -> dict:
+def _status(planner: PlannerView, plan: list[PlanStep]) -> dict:
     done = planner.accepted_count
     remaining = len(plan)
     total = done + remaining
@@ -65,7 +58,7 @@ def _status(planner: Planner, plan: list[PlanStep]) -> dict:
     }
 
 
-def feasible_document(planner: Planner, plan: Optional[list[PlanStep]] = None) -> dict:
+def feasible_document(planner: PlannerView, plan: Optional[list[PlanStep]] = None) -> dict:
     """What can be done now (nodes to confirm, hyper-arcs to run) and the run's status."""
     if plan is None:
         plan = planner.plan()
@@ -75,7 +68,7 @@ def feasible_document(planner: Planner, plan: Optional[list[PlanStep]] = None) -
     return doc
 
 
-def plan_document(planner: Planner) -> dict:
+def plan_document(planner: PlannerView) -> dict:
     """The least-cost remaining plan, in an executable order, plus the feasible set."""
     plan = planner.plan()
     doc = {'schema': SCHEMA_PLAN}
@@ -90,7 +83,7 @@ def plan_document(planner: Planner) -> dict:
     return doc
 
 
-def assignments_document(planner: Planner,
+def assignments_document(planner: PlannerView,
                          assignments: Optional[dict[str, Optional[int]]] = None) -> dict:
     """Agent -> the hyper-arc it should do now (or null)."""
     if assignments is None:
@@ -117,7 +110,7 @@ def event_document(outcome: Outcome, revision: int, source: str) -> dict:
 
 def scoped_name(item: Item) -> str:
     """``scope:name``, the form `next_action` carries."""
-    return f'{item.scope}:{item.name}'
+    return item.scoped_name
 
 
 def dumps(doc: dict) -> str:

@@ -6,7 +6,9 @@ green, feasible (offered) gold, consumed grey; arcs blue for robots, orange for 
 """
 from __future__ import annotations
 
-from .planner import FEASIBLE, Planner, SOLVED
+from .costs import format_cost
+from .items import FEASIBLE, SOLVED
+from .view import PlannerView
 
 _SOLVED = '#8fd18f'
 _FEASIBLE = '#ffd54f'
@@ -19,7 +21,7 @@ def _quote(text: str) -> str:
     return '"' + text.replace('\\', '\\\\').replace('"', '\\"') + '"'
 
 
-def to_dot(planner: Planner) -> str:
+def to_dot(planner: PlannerView) -> str:
     """The whole hierarchy with the planner's current state."""
     g = planner.graph
     offered_nodes = set(planner.feasible_node_ids())
@@ -34,11 +36,11 @@ def to_dot(planner: Planner) -> str:
         for n in inst.nodes:
             node = g.nodes[n]
             attrs = [f'label={_quote(node.name)}']
-            if planner.consumed_by[n] >= 0:
+            if planner.consumer(n) is not None:
                 attrs.append(f'style=filled, fillcolor="{_CONSUMED}"')
-            elif planner.status[n] == SOLVED:
+            elif planner.node_status(n) == SOLVED:
                 attrs.append(f'style=filled, fillcolor="{_SOLVED}"')
-            elif planner.status[n] == FEASIBLE and n in offered_nodes:
+            elif planner.node_status(n) == FEASIBLE and n in offered_nodes:
                 attrs.append(f'style=filled, fillcolor="{_FEASIBLE}"')
             if n == inst.root:
                 attrs.append('peripheries=2')
@@ -48,8 +50,8 @@ def to_dot(planner: Planner) -> str:
             agent = planner.arc_agent[a]
             colour = _HUMAN if agent == human else _ROBOT
             cost = planner.arc_cost(a)
-            label = f'{arc.name}\\n{agent}' + ('' if cost is None else f' {float(cost):g}')
-            fill = (_SOLVED if planner.arc_solved[a] else _FEASIBLE if a in offered_arcs
+            label = f'{arc.name}\\n{agent}' + ('' if cost is None else f' {format_cost(cost)}')
+            fill = (_SOLVED if planner.arc_solved(a) else _FEASIBLE if a in offered_arcs
                     else 'white')
             lines.append(f'    a{a} [shape=box, label={_quote(label)}, style="filled,bold", '
                          f'color="{colour}", fillcolor="{fill}"];')

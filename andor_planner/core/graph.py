@@ -11,8 +11,8 @@ import hashlib
 import os
 from typing import Optional
 
-from .graph_file import (ArcDecl, bottom_up, Cost, GraphDescription, producers_by_parent,
-                         read_graph_file)
+from .costs import format_cost, static_best_cost
+from .graph_file import ArcDecl, Cost, GraphDescription, read_graph_file
 from .problems import ERROR, GraphLoadError, Problem, WARNING
 
 #: Loading refuses hierarchies above these sizes (include chains can multiply instances).
@@ -76,6 +76,7 @@ class TaskGraph:
     arc_index: dict[tuple[str, str], int] = field(default_factory=dict)
     nodes_by_name: dict[str, list[int]] = field(default_factory=dict)
     arcs_by_name: dict[str, list[int]] = field(default_factory=dict)
+    instance_by_scope: dict[str, int] = field(default_factory=dict)
 
     @property
     def top(self) -> GraphInstance:
@@ -261,8 +262,8 @@ class _Loader:
                     self.problems.append(Problem(
                         WARNING, self.display(path), tok.line, tok.column,
                         f'hyper-arc {arc.name!r} has cost {arc.cost_token.text} in the file, '
-                        f'but its lower graph {self.display(lower)} costs {_fmt(lower_best)} at '
-                        'best; the lower graph\'s cost is used'))
+                        f'but its lower graph {self.display(lower)} costs '
+                        f'{format_cost(lower_best)} at best; the lower graph\'s cost is used'))
 
     def build(self) -> TaskGraph:
         instances: list[GraphInstance] = []
@@ -326,6 +327,7 @@ class _Loader:
                           tuple(p for p in self.problems if not p.is_error),
                           digest.hexdigest(), tuple(self.display(p) for p in sorted(self.raw)))
         for inst in instances:
+            graph.instance_by_scope[inst.scope] = inst.id
             for n in inst.nodes:
                 graph.node_index[(inst.scope, nodes[n].name)] = n
                 graph.nodes_by_name.setdefault(nodes[n].name, []).append(n)
@@ -333,33 +335,6 @@ class _Loader:
                 graph.arc_index[(inst.scope, arcs[a].name)] = a
                 graph.arcs_by_name.setdefault(arcs[a].name, []).append(a)
         return graph
-
-
-def static_best_cost(desc: GraphDescription, arc_cost: dict[str, Optional[Cost]]
-                     ) -> Optional[Cost]:
-    """Least cost of a solution of one (clean) file from its initial state."""
-    producers = producers_by_parent(desc)
-    cost = {n.name: n.cost for n in desc.nodes}
-    memo: dict[str, Optional[Cost]] = {}
-    for top in bottom_up(desc.root, producers):
-        makers = producers.get(top)
-        if not makers:
-            memo[top] = cost[top]
-            continue
-        options = []
-        for a in makers:
-            parts = [arc_cost.get(a.name)] + [memo[c] for c in a.children]
-            if all(p is not None for p in parts):
-                options.append(sum(parts))
-        memo[top] = cost[top] + min(options) if options else None
-    return memo[desc.root]
-
-
-def _fmt(cost: Cost) -> str:
-    """A cost as the file would write it: sums of decimals can be whole (0.5 + 1.5 is 2)."""
-    if not isinstance(cost, int) and cost.denominator == 1:
-        cost = int(cost)
-    return str(cost if isinstance(cost, int) else float(cost))
 
 
 def load_graph(path: str) -> TaskGraph:

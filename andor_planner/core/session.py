@@ -14,7 +14,9 @@ from .agents import AgentConfig
 from .graph import TaskGraph
 from .journal import (JournalDamaged, JournalHeader, JournalWriter, move_aside,
                       read_journal)
-from .planner import HYPERARC, NODE, Outcome, Planner
+from .items import HYPERARC, NODE
+from .outcomes import excerpt, Outcome, Rejection, RejectionCode as Code
+from .planner import Planner
 from .problems import JournalError, ReportFormatError
 from .reports import parse_report, ReportRequest
 
@@ -54,7 +56,8 @@ class Session:
         except ReportFormatError as err:
             text = payload if isinstance(payload, str) else payload[:200].decode(
                 'utf-8', 'replace')
-            return [Outcome(False, kind, _excerpt(text), None, f'malformed report: {err}')]
+            return [Outcome.rejected(kind, excerpt(text), None, Rejection(
+                Code.MALFORMED, f'malformed report: {err}'))]
         return self.submit_items(kind, items)
 
     def submit_all(self, reports: Sequence[tuple[str, Union[str, bytes]]]
@@ -90,11 +93,9 @@ class Session:
 
     def report(self, kind: str, name: str, scope: Optional[str] = None,
                agent: Optional[str] = None) -> Outcome:
-        if self.closed:
-            return Outcome(False, kind, name, scope, 'refused: the session is closed', agent)
-        if self.journal_error:
-            return Outcome(False, kind, name, scope, 'refused: the journal cannot be '
-                           f'written ({self.journal_error}); progress would be lost', agent)
+        refusal = self._refusal()
+        if refusal is not None:
+            return Outcome.rejected(kind, name, scope, refusal, agent)
         outcome = self.planner.report(kind, name, scope, agent)
         if outcome.accepted and not self._record({
                 'op': 'report', 'kind': kind, 'graph': outcome.scope, 'name': name,
@@ -104,30 +105,33 @@ class Session:
         return outcome
 
     def undo(self) -> Outcome:
-        if self.closed:
-            return Outcome(False, 'undo', '', None, 'refused: the session is closed')
-        if self.journal_error:
-            return Outcome(False, 'undo', '', None, 'refused: the journal cannot be written '
-                           f'({self.journal_error})')
+        refusal = self._refusal()
+        if refusal is not None:
+            return Outcome.rejected('undo', '', None, refusal)
         if not self.planner.history:
             return self.planner.undo()
         last = self.planner.history[-1]
         if not self._record({'op': 'undo'}):
-            return Outcome(False, 'undo', last.name, last.scope, 'refused: the journal '
-                           f'cannot be written ({self.journal_error})')
+            return Outcome.rejected('undo', last.name, last.scope, self._refusal())
         return self.planner.undo()
 
     def reset(self) -> Outcome:
-        if self.closed:
-            return Outcome(False, 'reset', '', None, 'refused: the session is closed')
-        if self.journal_error:
-            return Outcome(False, 'reset', '', None, 'refused: the journal cannot be written '
-                           f'({self.journal_error})')
-        if not self._record({'op': 'reset'}):
-            return Outcome(False, 'reset', '', None, 'refused: the journal cannot be written '
-                           f'({self.journal_error})')
+        refusal = self._refusal()
+        if refusal is None and not self._record({'op': 'reset'}):
+            refusal = self._refusal()
+        if refusal is not None:
+            return Outcome.rejected('reset', '', None, refusal)
         self.planner.reset()
         return Outcome(True, 'reset', '', None, 'back to the initial state')
+
+    def _refusal(self) -> Optional[Rejection]:
+        """Why no change can be accepted now (closed, or the journal is broken), or None."""
+        if self.closed:
+            return Rejection(Code.SESSION_CLOSED, 'refused: the session is closed')
+        if self.journal_error:
+            return Rejection(Code.JOURNAL_ERROR, 'refused: the journal cannot be written '
+                             f'({self.journal_error}); progress would be lost')
+        return None
 
     @property
     def closed(self) -> bool:
@@ -197,7 +201,7 @@ def replay(planner: Planner, entries, log: Callable[[str], None]) -> int:
             # A hand-edited line can hold anything JSON can; the planner takes strings.
             if not isinstance(name, str) or not all(
                     value is None or isinstance(value, str) for value in (scope, agent)):
-                log(f'journal line {number}: {_excerpt(json.dumps(entry))} has a name, graph '
+                log(f'journal line {number}: {excerpt(json.dumps(entry))} has a name, graph '
                     'or agent that is not a string; skipped')
                 continue
             if agent is not None and agent not in planner.agents.agents:
@@ -224,11 +228,5 @@ def replay(planner: Planner, entries, log: Callable[[str], None]) -> int:
 
 def _refused(outcome: Outcome, journal_error: Optional[str]) -> Outcome:
     """An accepted report the journal could not keep: refused, as if never applied."""
-    return Outcome(False, outcome.action, outcome.name, outcome.scope, 'refused: the journal '
-                   f'cannot be written ({journal_error}); progress would be lost',
-                   outcome.agent)
-
-
-def _excerpt(text: str) -> str:
-    text = text.strip()
-    return text if len(text) <= 60 else text[:57] + '...'
+    return outcome.refused(Rejection(Code.JOURNAL_ERROR, 'refused: the journal cannot be '
+                                     f'written ({journal_error}); progress would be lost'))

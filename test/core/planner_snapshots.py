@@ -30,7 +30,8 @@ def all_costs(planner: Planner) -> tuple[list, list, list, list]:
     """Every cost the planner keeps, through its public queries: the cost to finish each
     node and arc from below, and the cost of the best solution through each."""
     g = planner.graph
-    return (list(planner.below), list(planner.arc_below),
+    return ([planner.below(n.id) for n in g.nodes],
+            [planner.arc_below(a.id) for a in g.arcs],
             [planner.node_cost(n.id) for n in g.nodes],
             [planner.arc_cost(a.id) for a in g.arcs])
 
@@ -40,5 +41,6 @@ def snapshot(planner: Planner) -> tuple:
     return (offered(planner), planner.remaining_cost, planner.solved, planner.dead_end,
             planner.dead_end_reason(), [(s.kind, s.scope, s.name, s.cost) for s in
                                         planner.plan()],
-            planner.assignments(), planner.accepted_count, list(planner.status),
+            planner.assignments(), planner.accepted_count,
+            [planner.node_status(n.id) for n in planner.graph.nodes],
             all_costs(planner))

@@ -18,10 +18,11 @@ from typing import Optional
 
 import pytest
 
+from andor_planner.core.costs import CostModel
 from andor_planner.core.graph import load_graph
 from andor_planner.core.planner import FEASIBLE, HYPERARC, NODE, OPEN, Planner, SOLVED
 
-from planner_snapshots import all_costs, snapshot, write_file
+from planner_snapshots import snapshot, write_file
 
 COSTS = ['0', '0', '1', '1', '2', '3', '5', '0.5', '1.5', '2.25']
 #: Graphs whose initial state has more solution trees than this are drawn again.
@@ -109,7 +110,7 @@ class Enumerator:
 
     def usable(self, a: int) -> bool:
         p = self.p
-        return not p.arc_solved[a] and all(p.consumed_by[c] < 0
+        return not p.arc_solved(a) and all(p.consumer(c) is None
                                            for c in p.graph.arcs[a].children)
 
     def solutions(self, n: int) -> list[tuple[Fraction, frozenset]]:
@@ -117,9 +118,9 @@ class Enumerator:
             return self.memo[n]
         p, g = self.p, self.p.graph
         here = (NODE, n)
-        if p.status[n] == SOLVED:
+        if p.node_status(n) == SOLVED:
             out = [(0, frozenset([here]))]
-        elif p.status[n] == FEASIBLE or not g.nodes[n].producers:
+        elif p.node_status(n) == FEASIBLE or not g.nodes[n].producers:
             out = [(self.node_cost(n), frozenset([here]))]
         else:
             out = []
@@ -172,15 +173,15 @@ def expected_offered(p: Planner) -> tuple[set, set]:
 
     def arc_feasible(a: int) -> bool:
         arc = g.arcs[a]
-        return (not p.arc_solved[a] and p.status[arc.parent] == OPEN
-                and all(p.status[c] == SOLVED and p.consumed_by[c] < 0
+        return (not p.arc_solved(a) and p.node_status(arc.parent) == OPEN
+                and all(p.node_status(c) == SOLVED and p.consumer(c) is None
                         for c in arc.children))
 
     def active(inst: int) -> bool:
         upper = g.instances[inst].upper_arc
         return upper is None or (arc_feasible(upper) and active(g.arcs[upper].instance))
 
-    nodes = {n.id for n in g.nodes if p.status[n.id] == FEASIBLE and active(n.instance)}
+    nodes = {n.id for n in g.nodes if p.node_status(n.id) == FEASIBLE and active(n.instance)}
     arcs = {a.id for a in g.arcs if a.lower is None and arc_feasible(a.id)
             and active(a.instance)}
     return nodes, arcs
@@ -201,11 +202,11 @@ def check_plan(p: Planner, enum: Enumerator, best, executable: bool) -> None:
         kind, i = item
         if kind == HYPERARC:
             return g.arcs[i].lower is None          # its lower graph's steps stand for it
-        if p.status[i] == SOLVED:
+        if p.node_status(i) == SOLVED:
             return False
         if p.lower_leaves == 'auto' and i in enum.lower_leaf:
             return False                             # solved on activation
-        produced = p.status[i] != FEASIBLE and g.nodes[i].producers
+        produced = p.node_status(i) != FEASIBLE and g.nodes[i].producers
         return not (produced and p.auto_solve_parents)
 
     assert any(cost == best and steps == {x for x in items if reported(x)}
@@ -234,13 +235,12 @@ def check_state(p: Planner, executable: bool = False) -> None:
         assert p.dead_end_reason()
     if not p.solved and not p.dead_end:
         check_plan(p, enum, best, executable)
-    # The incremental update must equal a full recomputation of a copy.
-    fresh = copy.copy(p)
-    for key, value in vars(p).items():
-        if isinstance(value, list):
-            setattr(fresh, key, list(value))
-    fresh._recompute_all()
-    assert all_costs(fresh) == all_costs(p)
+    # The incremental update must equal a full recomputation on the same protocol state.
+    fresh = CostModel(p.graph, p._state, p.lower_leaves)
+    fresh.recompute_all()
+    kept = p._costs
+    assert (fresh.below, fresh.arc_below, fresh.regret, fresh.arc_regret) == (
+        kept.below, kept.arc_below, kept.regret, kept.arc_regret)
 
 
 def play(p: Planner, rng: random.Random, max_steps: int = 40, tree: bool = False) -> int:

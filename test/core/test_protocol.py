@@ -14,6 +14,7 @@ import pytest
 from andor_planner.core.agents import AgentConfig, AgentsFileError, load_agents_file
 from andor_planner.core.generate import write_table
 from andor_planner.core.graph import load_graph
+from andor_planner.core.outcomes import RejectionCode as Code
 from andor_planner.core.planner import HYPERARC, NODE, Planner
 from andor_planner.core.session import Session
 
@@ -93,7 +94,7 @@ def rejected(planner: Planner, kind: str, name: str, scope=None, agent=None) -> 
 # SPEC 2: state and protocol
 def test_leaves_are_feasible_at_start_and_nothing_is_solved(flat):
     assert names(flat) == [(N, 'Plate_initPose'), (N, 'Leg1_T')]
-    assert not any(flat.status[n.id] == 2 for n in flat.graph.nodes)
+    assert not any(flat.node_status(n.id) == 2 for n in flat.graph.nodes)
     assert not flat.solved and not flat.dead_end and flat.accepted_count == 0
 
 
@@ -119,9 +120,9 @@ def test_solving_an_arc_consumes_its_children_and_excludes_alternatives(flat):
 def test_the_parent_of_a_solved_arc_is_feasible_not_solved(flat):
     accept(flat, (N, 'Plate_initPose'), (H, 'h0'))
     parent = flat.graph.node_index[(TOP, 'Plate_assemblyPose')]
-    assert flat.status[parent] == 1 and (N, 'Plate_assemblyPose') in names(flat)
+    assert flat.node_status(parent) == 1 and (N, 'Plate_assemblyPose') in names(flat)
     accept(flat, (N, 'Plate_assemblyPose'))
-    assert flat.status[parent] == 2
+    assert flat.node_status(parent) == 2
 
 
 def test_auto_solve_parents_solves_them_at_once(tmp_path):
@@ -272,7 +273,7 @@ def test_nothing_a_client_sends_crashes_and_every_rejection_changes_nothing(tabl
 def test_batch_applies_in_order_so_an_arc_and_its_parent_leave_the_parent_solved(flat):
     outcomes = flat.report_many([(N, 'Plate_initPose'), (H, 'h0'), (N, 'Plate_assemblyPose')])
     assert [o.accepted for o in outcomes] == [True, True, True]
-    assert flat.status[flat.graph.node_index[(TOP, 'Plate_assemblyPose')]] == 2
+    assert flat.node_status(flat.graph.node_index[(TOP, 'Plate_assemblyPose')]) == 2
     # Reversed, the parent comes first: it is not feasible yet, the rest is applied.
     flat.reset()
     outcomes = flat.report_many([(N, 'Plate_assemblyPose'), (N, 'Plate_initPose'), (H, 'h0')])
@@ -294,7 +295,7 @@ def test_undo_takes_back_the_last_accepted_report(flat):
         assert snapshot(flat) == states[-1]
         assert flat.revision > revision
         revision = flat.revision
-    assert not flat.undo().accepted and flat.undo().reason == 'nothing to undo'
+    assert not flat.undo().accepted and flat.undo().code == Code.NOTHING_TO_UNDO
 
 
 def test_undo_of_a_cascade_restores_the_lower_instance(table2):
@@ -302,7 +303,7 @@ def test_undo_of_a_cascade_restores_the_lower_instance(table2):
     accept(planner, (N, 'Plate_initPose'), (N, 'Leg1_T'), (N, 'Leg2_T'), (H, 'h0'))
     before = snapshot(planner)
     accept(planner, (H, 'h2', LEG1))              # lower root solved -> upper h1 solved
-    assert planner.arc_solved[planner.graph.arc_index[(TOP, 'h1')]]
+    assert planner.arc_solved(planner.graph.arc_index[(TOP, 'h1')])
     planner.undo()
     assert snapshot(planner) == before
 
@@ -348,8 +349,8 @@ def test_lower_root_solved_solves_the_upper_arc(table2):
     outcome = planner.report(N, 'Leg_Plate_Connected', LEG1)
     assert outcome.effects == (f'lower graph done: hyper-arc h1 of {TOP} solved',)
     g = planner.graph
-    assert planner.arc_solved[g.arc_index[(TOP, 'h1')]]
-    assert planner.consumed_by[g.node_index[(TOP, 'Leg1_T')]] == g.arc_index[(TOP, 'h1')]
+    assert planner.arc_solved(g.arc_index[(TOP, 'h1')])
+    assert planner.consumer(g.node_index[(TOP, 'Leg1_T')]) == g.arc_index[(TOP, 'h1')]
     assert (N, TOP, 'Leg1_Plate_connected') in [(k, s, n) for k, s, n, _ in offered(planner)]
     assert 'not active' in rejected(planner, H, 'h1', LEG1)     # the instance is closed
 

@@ -154,7 +154,7 @@ REJECTIONS = [
     ('malformed JSON', HYPERARC, '{"name": "h2", "graph": ', 'malformed report'),
     ('empty string', NODE, '', 'empty report'),
     ('already solved', NODE, 'Plate_initialPose', 'already solved'),
-    ('arc on the nodes topic', NODE, 'h0', 'report it on solved_hyperarcs'),
+    ('arc on the nodes topic', NODE, 'h0', 'report it as a hyper-arc'),
     ('one bad item spoils the list', NODE, '[{"name": "Leg1_initialPose"}, 5]',
      'malformed report'),
     ('unknown agent', HYPERARC, '{"name": "h2", "agent": "nobody"}', 'unknown agent'),

@@ -1,0 +1,323 @@
+"""The protocol state of a run: which nodes are solved, feasible or consumed, which arcs are
+solved or can no longer run, which lower instances are active, and the undo log.
+
+The rules (SPEC sections 3 and 4): at the start the leaves of the top graph are feasible. An
+arc is enabled when all its children are solved and none is consumed; solving it consumes its
+children (which excludes the alternatives that share them) and makes its parent feasible. A
+lower instance is active while its upper arc is enabled and its parent open; its leaves stand
+for the upper arc's children, and solving its root solves the upper arc.
+
+Every change goes through `_put` / `_set_add` / `_set_discard`, which log the old value, so
+taking a report back is replaying its log backwards. The nodes and arcs whose state changed
+are collected in ``dirty_nodes`` / ``dirty_arcs`` for the cost model.
+"""
+from __future__ import annotations
+
+from typing import Iterator, Optional
+
+from .graph import TaskGraph
+from .items import LowerLeaves, NODE, Status
+from .outcomes import Rejection, RejectionCode as Code
+
+
+# Plain ints in the hot paths (an IntEnum compares more slowly than an int).
+OPEN, FEASIBLE, SOLVED = int(Status.OPEN), int(Status.FEASIBLE), int(Status.SOLVED)
+
+
+class ProtocolState:
+    """The mutable protocol state of one run (costs live in `costs.CostModel`)."""
+
+    def __init__(self, graph: TaskGraph, *, auto_solve_parents: bool, lower_leaves: str):
+        g = self.graph = graph
+        self.auto_solve_parents = auto_solve_parents
+        self.lower_leaves = LowerLeaves(lower_leaves)
+        #: What an arc's cost depends on: its children and, refined, its lower root.
+        self.inputs: tuple[tuple[int, ...], ...] = tuple(
+            a.children + ((g.instances[a.lower].root,) if a.lower is not None else ())
+            for a in g.arcs)
+        self.upper_of_root: dict[int, int] = {
+            inst.root: inst.upper_arc for inst in g.instances if inst.upper_arc is not None}
+        #: The arcs whose cost depends on a node (the reverse of `inputs`).
+        self.dp_users: tuple[tuple[int, ...], ...] = tuple(
+            n.users + ((self.upper_of_root[n.id],) if n.id in self.upper_of_root else ())
+            for n in g.nodes)
+        self.lower_leaves_set = frozenset(leaf for inst in g.instances[1:]
+                                          for leaf in inst.leaves)
+        self._parent = tuple(a.parent for a in g.arcs)
+        self._node_instance = tuple(n.instance for n in g.nodes)
+        self._arc_instance = tuple(a.instance for a in g.arcs)
+        self.refined = tuple(a.lower is not None for a in g.arcs)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial state: leaves of the top graph feasible, nothing solved."""
+        g = self.graph
+        n_nodes, n_arcs = len(g.nodes), len(g.arcs)
+        self.status: list[int] = [OPEN] * n_nodes
+        self.consumed_by: list[int] = [-1] * n_nodes
+        self.arc_solved: list[bool] = [False] * n_arcs
+        self.pending: list[int] = [len(a.children) for a in g.arcs]
+        #: How many of an arc's children other arcs consumed (>0: it can no longer run).
+        self.blocked: list[int] = [0] * n_arcs
+        #: Neither solved nor blocked: the cost model's view of an arc.
+        self.can_run: list[bool] = [True] * n_arcs
+        self.feasible_nodes: set[int] = set()
+        self.enabled_arcs: set[int] = set()
+        self._active: dict[int, bool] = {}   # instance -> active, valid until a change
+        self.log: list = []
+        self.effects: list[str] = []
+        self.dirty_nodes: set[int] = set()
+        self.dirty_arcs: set[int] = set()
+        self._run(self._activate_steps(0))
+        self.log, self.effects = [], []
+        self.dirty_nodes, self.dirty_arcs = set(), set()
+
+    def take_changes(self) -> tuple[set[int], set[int]]:
+        """The nodes and arcs changed since the last call (for the cost model)."""
+        changed = self.dirty_nodes, self.dirty_arcs
+        self.dirty_nodes, self.dirty_arcs = set(), set()
+        return changed
+
+    # ------------------------------------------------------------------------------------
+    # queries
+    @property
+    def solved(self) -> bool:
+        return self.status[self.graph.root] == SOLVED
+
+    def instance_active(self, inst: int) -> bool:
+        """A lower instance is active while its upper arc is feasible and unsolved."""
+        if not inst:
+            return True
+        known = self._active.get(inst)
+        if known is not None:
+            return known
+        # Up the chain of upper arcs (a loop: hierarchies may be deeper than the recursion
+        # limit). Every instance on the way shares the answer: it is active exactly when
+        # all the upper arcs above it are enabled.
+        chain = []
+        active = True
+        while inst:
+            known = self._active.get(inst)
+            if known is not None:
+                active = known
+                break
+            chain.append(inst)
+            upper = self.graph.instances[inst].upper_arc
+            if not self.arc_enabled(upper):
+                active = False
+                break
+            inst = self._arc_instance[upper]
+        for seen in chain:
+            self._active[seen] = active
+        return active
+
+    def arc_enabled(self, a: int) -> bool:
+        return a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
+
+    def node_offered(self, n: int) -> bool:
+        return self.status[n] == FEASIBLE and self.instance_active(self._node_instance[n])
+
+    def arc_offered(self, a: int) -> bool:
+        return (self.arc_enabled(a) and not self.refined[a]
+                and self.instance_active(self._arc_instance[a]))
+
+    def feasible_node_ids(self) -> list[int]:
+        active, of = self.instance_active, self._node_instance
+        return [n for n in sorted(self.feasible_nodes) if active(of[n])]
+
+    def feasible_arc_ids(self) -> list[int]:
+        active, of = self.instance_active, self._arc_instance
+        status, parent, refined = self.status, self._parent, self.refined
+        return [a for a in sorted(self.enabled_arcs)
+                if status[parent[a]] == OPEN and not refined[a] and active(of[a])]
+
+    def consumer_of_child(self, a: int) -> tuple[int, int]:
+        """(child, consuming arc) for a blocked arc: the first child another arc took."""
+        c = next(c for c in self.graph.arcs[a].children if self.consumed_by[c] >= 0)
+        return c, self.consumed_by[c]
+
+    # ------------------------------------------------------------------------------------
+    # why a report cannot be accepted
+    def why_rejected(self, kind: str, item: int) -> Optional[Rejection]:
+        """None when the item can be reported now, else the rejection."""
+        return self._why_node(item) if kind == NODE else self._why_arc(item)
+
+    def _why_node(self, n: int) -> Optional[Rejection]:
+        g = self.graph
+        node = g.nodes[n]
+        if self.status[n] == SOLVED:
+            if self.consumed_by[n] >= 0:
+                return Rejection(Code.CONSUMED, f'node {node.name} is already solved and '
+                                 f'consumed by {g.arcs[self.consumed_by[n]].name}')
+            return Rejection(Code.ALREADY_SOLVED, f'node {node.name} is already solved')
+        if not self.instance_active(node.instance):
+            return self.inactive_rejection(node.instance)
+        if self.status[n] == OPEN:
+            makers = ', '.join(g.arcs[a].name for a in node.producers)
+            return Rejection(Code.NOT_FEASIBLE, f'node {node.name} is not feasible yet: it '
+                             f'is produced by {makers}, and none of them is solved')
+        return None
+
+    def _why_arc(self, a: int) -> Optional[Rejection]:
+        g = self.graph
+        arc = g.arcs[a]
+        if self.arc_solved[a]:
+            return Rejection(Code.ALREADY_SOLVED, f'hyper-arc {arc.name} is already solved')
+        if not self.instance_active(arc.instance):
+            return self.inactive_rejection(arc.instance)
+        if self.blocked[a]:
+            c, by = self.consumer_of_child(a)
+            return Rejection(Code.CONSUMED, f'hyper-arc {arc.name} can no longer run: its '
+                             f'child {g.nodes[c].name} was consumed by {g.arcs[by].name}')
+        parent = self.status[arc.parent]
+        if parent != OPEN:
+            return Rejection(Code.NOT_OFFERED, f'hyper-arc {arc.name} is not offered: its '
+                             f'parent {g.nodes[arc.parent].name} is already '
+                             f'{"solved" if parent == SOLVED else "feasible"}')
+        if self.pending[a]:
+            missing = [g.nodes[c].name for c in arc.children if self.status[c] != SOLVED]
+            return Rejection(Code.NOT_FEASIBLE, f'hyper-arc {arc.name} is not feasible yet: '
+                             'child(ren) ' + ', '.join(missing) + ' not solved')
+        return None
+
+    def inactive_rejection(self, inst: int) -> Rejection:
+        g = self.graph
+        scope = g.instances[inst].scope
+        upper = g.instances[inst].upper_arc
+        while upper is not None and g.arcs[upper].instance and not self.instance_active(
+                g.arcs[upper].instance):
+            upper = g.instances[g.arcs[upper].instance].upper_arc
+        arc = g.arcs[upper]
+        if self.arc_solved[upper]:
+            state = 'it is already solved'
+        elif self.blocked[upper] or self.status[arc.parent] != OPEN:
+            state = 'it can no longer run'
+        else:
+            state = 'it is not feasible yet'
+        return Rejection(Code.INACTIVE_INSTANCE, f'graph {scope} is not active: it refines '
+                         f'hyper-arc {arc.name} of {g.scope_of_arc(upper)}, and {state}')
+
+    # ------------------------------------------------------------------------------------
+    # changes (all logged)
+    def _put(self, container: list, key: int, value) -> None:
+        if container is self.status:   # activity depends on the upper arcs' parents
+            self._active.clear()
+        old = container[key]
+        if old != value or type(old) is not type(value):
+            self.log.append((container, key, old))
+            container[key] = value
+
+    def _set_add(self, container: set, key: int) -> None:
+        if key not in container:
+            self._active.clear()
+            self.log.append((container, key, False))
+            container.add(key)
+
+    def _set_discard(self, container: set, key: int) -> None:
+        if key in container:
+            self._active.clear()
+            self.log.append((container, key, True))
+            container.discard(key)
+
+    def _arc_changed(self, a: int) -> None:
+        self._put(self.can_run, a, not self.arc_solved[a] and not self.blocked[a])
+        self.dirty_arcs.add(a)
+
+    def revert(self, log: list) -> None:
+        """Undo the changes of `log` (newest first); the changed items become dirty."""
+        node_state = (self.status, self.consumed_by)
+        arc_state = (self.arc_solved, self.blocked, self.can_run)
+        for container, key, old in reversed(log):
+            if isinstance(container, set):
+                if old:
+                    container.add(key)
+                else:
+                    container.discard(key)
+                continue
+            container[key] = old
+            if any(container is c for c in node_state):
+                self.dirty_nodes.add(key)
+            elif any(container is c for c in arc_state):
+                self.dirty_arcs.add(key)
+        self._active.clear()
+
+    def solve_node(self, n: int) -> None:
+        self._run(self._solve_node_steps(n))
+
+    def solve_arc(self, a: int) -> None:
+        self._run(self._solve_arc_steps(a))
+
+    # The propagation of a report (activation down into lower graphs, the cascade up when a
+    # lower root is solved) is as deep as the hierarchy, which may be deeper than Python's
+    # recursion limit. So the steps are generators: each yields the sub-step it needs done
+    # first, and `_run` drives them with an explicit stack, in the same depth-first order a
+    # recursive call would have.
+    @staticmethod
+    def _run(step: Iterator) -> None:
+        stack = [step]
+        while stack:
+            sub = next(stack[-1], None)
+            if sub is None:
+                stack.pop()
+            else:
+                stack.append(sub)
+
+    def _solve_node_steps(self, n: int) -> Iterator:
+        self._put(self.status, n, SOLVED)
+        self._set_discard(self.feasible_nodes, n)
+        self.dirty_nodes.add(n)
+        for a in self.graph.nodes[n].users:
+            self._put(self.pending, a, self.pending[a] - 1)
+            if self.pending[a] == 0:
+                yield self._maybe_enable_steps(a)
+        upper = self.upper_of_root.get(n)
+        if upper is not None and not self.arc_solved[upper] and self.arc_enabled(upper):
+            self.effects.append(f'lower graph done: hyper-arc {self.graph.arcs[upper].name} '
+                                f'of {self.graph.scope_of_arc(upper)} solved')
+            yield self._solve_arc_steps(upper)
+
+    def _solve_arc_steps(self, a: int) -> Iterator:
+        g = self.graph
+        self._put(self.arc_solved, a, True)
+        self._set_discard(self.enabled_arcs, a)
+        self._arc_changed(a)
+        for c in g.arcs[a].children:
+            self._put(self.consumed_by, c, a)
+            self.dirty_nodes.add(c)
+            for b in g.nodes[c].users:
+                if b != a:
+                    self._put(self.blocked, b, self.blocked[b] + 1)
+                    self._set_discard(self.enabled_arcs, b)
+                    self._arc_changed(b)
+        p = g.arcs[a].parent
+        if self.status[p] == OPEN:
+            self._put(self.status, p, FEASIBLE)
+            self._set_add(self.feasible_nodes, p)
+            self.dirty_nodes.add(p)
+            if self.auto_solve_parents:
+                yield self._solve_node_steps(p)
+
+    def _maybe_enable_steps(self, a: int) -> Iterator:
+        if self.pending[a] or self.blocked[a] or self.arc_solved[a]:
+            return
+        self._set_add(self.enabled_arcs, a)
+        self.dirty_arcs.add(a)
+        lower = self.graph.arcs[a].lower
+        if lower is not None and self.status[self._parent[a]] == OPEN and \
+                self.instance_active(self._arc_instance[a]):
+            yield self._activate_steps(lower)
+
+    def _activate_steps(self, inst: int) -> Iterator:
+        """A lower instance becomes active: its leaves stand for the upper children."""
+        instance = self.graph.instances[inst]
+        if inst:
+            self.effects.append(f'graph {instance.scope} active')
+        for leaf in instance.leaves:
+            if self.status[leaf] != OPEN:
+                continue
+            if inst and self.lower_leaves == LowerLeaves.AUTO:
+                yield self._solve_node_steps(leaf)
+            else:
+                self._put(self.status, leaf, FEASIBLE)
+                self._set_add(self.feasible_nodes, leaf)
+                self.dirty_nodes.add(leaf)

@@ -1,0 +1,197 @@
+"""A read-only view of a run: what documents, pictures, plans and clients may ask of it.
+
+`PlannerView` is what every reader of the state takes (documents.py, dot.py, plan.py,
+allocation.py, session.py's callers): it answers questions and changes nothing. The
+`Planner` is a view that can also take reports.
+"""
+from __future__ import annotations
+
+from typing import Optional, TYPE_CHECKING
+
+from .agents import AgentConfig
+from .allocation import assign
+from .costs import CostModel
+from .explain import why_unreachable
+from .graph import TaskGraph
+from .items import HYPERARC, INF, Item, NODE, Number, PlanStep, Status
+from .plan import least_cost_plan
+from .protocol import ProtocolState
+
+if TYPE_CHECKING:   # pragma: no cover
+    from .graph_file import Cost
+
+
+class PlannerView:
+    """Queries on the state of one run of a loaded task graph."""
+
+    graph: TaskGraph
+    agents: AgentConfig
+    #: The agent of every hyper-arc, by id.
+    arc_agent: tuple[str, ...]
+    _state: ProtocolState
+    _costs: CostModel
+    _revision: int = 0
+    _accepted: int = 0
+
+    def _init_view(self, graph: TaskGraph, agents: AgentConfig, state: ProtocolState,
+                   costs: CostModel) -> None:
+        self.graph = graph
+        self.agents = agents
+        self._state = state
+        self._costs = costs
+        self.arc_agent = tuple(agents.agent_of(graph, a.id) for a in graph.arcs)
+        self._node_items = tuple(Item(NODE, n.id, graph.instances[n.instance].scope, n.name)
+                                 for n in graph.nodes)
+        self._arc_items = tuple(Item(HYPERARC, a.id, graph.instances[a.instance].scope,
+                                     a.name) for a in graph.arcs)
+        self._plan_cache: tuple[int, list[PlanStep]] = (-1, [])
+
+    # ------------------------------------------------------------------------------------
+    # the run as a whole
+    @property
+    def revision(self) -> int:
+        """Increases with every change of state (accepted report, undo, reset), never goes
+        back (clients compare it to see whether anything changed, across resets too)."""
+        return self._revision
+
+    @property
+    def accepted_count(self) -> int:
+        """Reports accepted (and not taken back) since the start of this run."""
+        return self._accepted
+
+    @property
+    def auto_solve_parents(self) -> bool:
+        return self._state.auto_solve_parents
+
+    @property
+    def lower_leaves(self) -> str:
+        return str(self._state.lower_leaves)
+
+    @property
+    def solved(self) -> bool:
+        return self._state.solved
+
+    @property
+    def dead_end(self) -> bool:
+        """The root can no longer be solved."""
+        return not self._state.solved and self._costs.remaining == INF
+
+    @property
+    def remaining_cost(self) -> Optional['Cost']:
+        """Least cost of a complete remaining solution (None: none is left)."""
+        value = self._costs.remaining
+        return None if value == INF else value
+
+    def dead_end_reason(self) -> Optional[str]:
+        """Why the root can no longer be solved (None when it can)."""
+        if not self.dead_end:
+            return None
+        return why_unreachable(self, self.graph.root)
+
+    # ------------------------------------------------------------------------------------
+    # items
+    def node_item(self, n: int) -> Item:
+        return self._node_items[n]
+
+    def arc_item(self, a: int) -> Item:
+        return self._arc_items[a]
+
+    def node_status(self, n: int) -> Status:
+        return Status(self._state.status[n])
+
+    def consumer(self, n: int) -> Optional[int]:
+        """The solved arc that consumed node n, or None."""
+        by = self._state.consumed_by[n]
+        return None if by < 0 else by
+
+    def arc_solved(self, a: int) -> bool:
+        return self._state.arc_solved[a]
+
+    def arc_blocked(self, a: int) -> Optional[tuple[int, int]]:
+        """(child, consuming arc) when another arc consumed a child of a, else None."""
+        return self._state.consumer_of_child(a) if self._state.blocked[a] else None
+
+    def instance_active(self, inst: int) -> bool:
+        """A lower instance is active while its upper arc is feasible and unsolved."""
+        return self._state.instance_active(inst)
+
+    def node_offered(self, n: int) -> bool:
+        return self._state.node_offered(n)
+
+    def arc_offered(self, a: int) -> bool:
+        return self._state.arc_offered(a)
+
+    def feasible_node_ids(self) -> list[int]:
+        return self._state.feasible_node_ids()
+
+    def feasible_arc_ids(self) -> list[int]:
+        return self._state.feasible_arc_ids()
+
+    def is_refined(self, a: int) -> bool:
+        return self._state.refined[a]
+
+    def is_free_lower_leaf(self, n: int) -> bool:
+        """A lower leaf solved on activation (``lower_leaves: auto``): never reported."""
+        return self._state.lower_leaves == 'auto' and n in self._state.lower_leaves_set
+
+    # ------------------------------------------------------------------------------------
+    # costs
+    def node_cost(self, n: int) -> Optional[Number]:
+        """Least remaining cost of a complete solution that needs node n (None: none)."""
+        value = self._costs.node_cost(n)
+        return None if value == INF else value
+
+    def arc_cost(self, a: int) -> Optional[Number]:
+        """Least remaining cost of a complete solution that uses arc a (None: none)."""
+        value = self._costs.arc_cost(a)
+        return None if value == INF else value
+
+    def below(self, n: int) -> Number:
+        """Least cost still to pay to have node n solved (INF: it cannot be any more)."""
+        return self._costs.below[n]
+
+    def arc_below(self, a: int) -> Number:
+        """Least cost still to pay to run arc a (INF: it cannot run any more)."""
+        return self._costs.arc_below[a]
+
+    def node_own_cost(self, n: int) -> 'Cost':
+        return self._costs.node_own[n]
+
+    def arc_own_cost(self, a: int) -> 'Cost':
+        """The arc's own cost (0 for a refined arc: its lower graph carries the cost)."""
+        return self._costs.arc_own[a]
+
+    def arc_inputs(self, a: int) -> tuple[int, ...]:
+        """The nodes an arc's cost depends on: its children and, refined, its lower root."""
+        return self._costs.inputs[a]
+
+    def best_producer(self, n: int) -> int:
+        return self._costs.best_producer(n)
+
+    def feasible(self) -> list[tuple[Item, Optional[Number]]]:
+        """Offered items with their costs: nodes first, then arcs, each in file order."""
+        costs = self._costs
+        root_cost = costs.remaining
+        node_ids, arc_ids = self.feasible_node_ids(), self.feasible_arc_ids()
+        if root_cost == INF:
+            return ([(self._node_items[n], None) for n in node_ids]
+                    + [(self._arc_items[a], None) for a in arc_ids])
+        regret, arc_regret = costs.regret, costs.arc_regret
+        out = [(self._node_items[n], None if regret[n] == INF else root_cost + regret[n])
+               for n in node_ids]
+        out += [(self._arc_items[a], None if arc_regret[a] == INF else root_cost + arc_regret[a])
+                for a in arc_ids]
+        return out
+
+    # ------------------------------------------------------------------------------------
+    # plan and assignments
+    def plan(self) -> list[PlanStep]:
+        """The least-cost remaining solution, children before parents (a fresh list; the
+        computation is cached until the state changes)."""
+        if self._plan_cache[0] != self.revision:
+            self._plan_cache = (self.revision, least_cost_plan(self))
+        return list(self._plan_cache[1])
+
+    def assignments(self) -> dict[str, Optional[int]]:
+        """For each agent the arc it should do now (see `allocation.assign`)."""
+        return assign(self)
