@@ -32,7 +32,8 @@ def measure(path: str, lower_leaves: str) -> dict:
     """Run in a child: load, first feasible set, full cheapest run."""
     import tracemalloc
     from andor_planner.core.graph import load_graph
-    from andor_planner.core.planner import NODE, Planner
+    from andor_planner.core.planner import Planner
+    from andor_planner.core.policy import cheapest
 
     # Peak memory of loading, traced in a first pass (tracing slows allocation down).
     tracemalloc.start()
@@ -57,8 +58,7 @@ def measure(path: str, lower_leaves: str) -> dict:
         feasible = first
         t1 = time.perf_counter()
         while not planner.solved and not planner.dead_end:
-            costed = [(i, c) for i, c in feasible if c is not None]
-            item, _ = min(costed, key=lambda ic: (ic[1], ic[0].kind != NODE, ic[0].id))
+            item, _ = cheapest(feasible)
             s = time.perf_counter()
             outcome = planner.report(item.kind, item.name, item.scope)
             assert outcome.accepted, outcome

@@ -278,72 +278,22 @@ class _Parser:
         return nodes
 
     def parse_arcs(self, nodes: list[NodeDecl]) -> list[ArcDecl]:
+        """Arcs to the end of the file: a header, then its children, for each."""
         node_names = {n.name for n in nodes}
         arcs: list[ArcDecl] = []
         legacy_lines: list[int] = []
         while not self.at_end():
-            start = self.pos
-            rest = self.line_rest(start)
-            legacy = (rest is not None and len(rest) == 4 and bool(_INT.match(rest[1].text))
-                      and parse_cost(rest[3].text) is not None
-                      and start + 4 < len(self.tokens)
-                      and (bool(legacy_lines) or self.tokens[start + 4].text in node_names))
-            fields = 4 if legacy else 5
-            if start + 1 < len(self.tokens) and not _INT.match(self.tokens[start + 1].text):
-                self.skip_broken_arc_header(start, rest, 'the second word must be the number '
-                                                         'of children')
+            header = self.parse_arc_header(node_names, legacy_lines)
+            if header is None:
                 continue
-            if rest is not None and len(rest) < 4 and start + len(rest) < len(self.tokens):
-                self.skip_broken_arc_header(start, rest, f'it has {len(rest)} of the 5 fields')
-                continue
-            if len(self.tokens) - start < fields:
-                head = self.tokens[start]
-                self.error(head, f'the file ends inside a hyper-arc header starting with '
-                                 f'{head.text!r}; an arc header is "ARC_NAME NUM_CHILDREN '
-                                 'PARENT COST LOWER" followed by the child names')
-                self.pos = len(self.tokens)
-                break
-            name, count_tok, parent, cost_tok = (self.take() for _ in range(4))
-            lower_tok = None if legacy else self.take()
-            if legacy:
-                legacy_lines.append(name.line)
+            name, count_tok, parent, cost_tok, lower_tok = header
             what = f'hyper-arc {name.text!r}'
             cost = self.cost_of(cost_tok, what)
             declared = parse_count(count_tok.text)
             if declared is None:
                 self.error(count_tok, f'{what} gives {_shown(count_tok.text)} as its number '
                                       f'of children; {_count_expected(count_tok.text)}')
-            children: list[Token] = []
-            while declared is None or len(children) < declared:
-                if self.at_end():
-                    if declared is not None:
-                        self.error(name, f'the file ends inside {what}: it declares '
-                                         f'{declared} children but only {len(children)} '
-                                         'follow; complete the arc or remove it')
-                    break
-                if self.looks_like_arc_header(self.pos) or (
-                        declared is None and self.tokens[self.pos].text not in node_names):
-                    if declared is not None:
-                        self.error(count_tok, f'{what} declares {declared} children but '
-                                              f'{len(children)} are listed before the '
-                                              f'next arc at line '
-                                              f'{self.tokens[self.pos].line}; set the count '
-                                              f'to {len(children)} or add the children')
-                    break
-                children.append(self.take())
-            if declared is not None and len(children) == declared:
-                extra = 0
-                while not self.at_end():
-                    rest = self.line_rest(self.pos)
-                    if not (rest and len(rest) == 1 and rest[0].text in node_names
-                            and rest[0].text not in (c.text for c in children)):
-                        break
-                    children.append(self.take())
-                    extra += 1
-                if extra:
-                    self.error(count_tok, f'{what} declares {declared} children but '
-                                          f'{declared + extra} are listed; set the count '
-                                          f'to {declared + extra}')
+            children = self.parse_children(what, name, count_tok, declared, node_names)
             lower = None
             if lower_tok is not None and lower_tok.text != '-':
                 lower = lower_tok.text
@@ -351,15 +301,98 @@ class _Parser:
                                 tuple(c.text for c in children), name, parent, cost_tok,
                                 lower_tok, tuple(children)))
         if legacy_lines:
-            shown = ', '.join(str(n) for n in legacy_lines[:8])
-            more = '' if len(legacy_lines) <= 8 else f' and {len(legacy_lines) - 8} more'
-            self.error(self.tokens[0] if not arcs else arcs[0].token,
-                       f'{len(legacy_lines)} hyper-arc header(s) have 4 fields (the legacy '
-                       'format without the LOWER column) at line(s) '
-                       f'{shown}{more}; add " -" after the cost on each, e.g. '
-                       f'"{arcs[0].name} {len(arcs[0].children)} {arcs[0].parent} '
-                       f'{arcs[0].cost_token.text} -"')
+            self.report_legacy_headers(legacy_lines, arcs)
         return arcs
+
+    def is_legacy_header(self, start: int, rest: Optional[list[Token]],
+                         node_names: set[str], legacy_seen: bool) -> bool:
+        """A 4-field header (no LOWER column): 4 words shaped like a header, followed by a
+        child name (or other legacy headers were seen already)."""
+        return (rest is not None and len(rest) == 4 and bool(_INT.match(rest[1].text))
+                and parse_cost(rest[3].text) is not None
+                and start + 4 < len(self.tokens)
+                and (legacy_seen or self.tokens[start + 4].text in node_names))
+
+    def parse_arc_header(self, node_names: set[str], legacy_lines: list[int]
+                         ) -> Optional[tuple[Token, Token, Token, Token, Optional[Token]]]:
+        """(name, count, parent, cost, lower) of the header at the current position, or
+        None when it was unreadable (reported; the position moved on)."""
+        start = self.pos
+        rest = self.line_rest(start)
+        legacy = self.is_legacy_header(start, rest, node_names, bool(legacy_lines))
+        fields = 4 if legacy else 5
+        if start + 1 < len(self.tokens) and not _INT.match(self.tokens[start + 1].text):
+            self.skip_broken_arc_header(start, rest, 'the second word must be the number '
+                                                     'of children')
+            return None
+        if rest is not None and len(rest) < 4 and start + len(rest) < len(self.tokens):
+            self.skip_broken_arc_header(start, rest, f'it has {len(rest)} of the 5 fields')
+            return None
+        if len(self.tokens) - start < fields:
+            head = self.tokens[start]
+            self.error(head, f'the file ends inside a hyper-arc header starting with '
+                             f'{head.text!r}; an arc header is "ARC_NAME NUM_CHILDREN '
+                             'PARENT COST LOWER" followed by the child names')
+            self.pos = len(self.tokens)
+            return None
+        name, count_tok, parent, cost_tok = (self.take() for _ in range(4))
+        if legacy:
+            legacy_lines.append(name.line)
+            return name, count_tok, parent, cost_tok, None
+        return name, count_tok, parent, cost_tok, self.take()
+
+    def parse_children(self, what: str, name: Token, count_tok: Token,
+                       declared: Optional[int], node_names: set[str]) -> list[Token]:
+        """The child lines of an arc: as many as declared (or, with an unreadable count,
+        as many node names as follow), then any extra child lines, reported."""
+        children: list[Token] = []
+        while declared is None or len(children) < declared:
+            if self.at_end():
+                if declared is not None:
+                    self.error(name, f'the file ends inside {what}: it declares '
+                                     f'{declared} children but only {len(children)} '
+                                     'follow; complete the arc or remove it')
+                return children
+            if self.looks_like_arc_header(self.pos) or (
+                    declared is None and self.tokens[self.pos].text not in node_names):
+                if declared is not None:
+                    self.error(count_tok, f'{what} declares {declared} children but '
+                                          f'{len(children)} are listed before the next arc '
+                                          f'at line {self.tokens[self.pos].line}; set the '
+                                          f'count to {len(children)} or add the children')
+                return children
+            children.append(self.take())
+        if declared is not None:
+            self.take_extra_children(what, count_tok, declared, children, node_names)
+        return children
+
+    def take_extra_children(self, what: str, count_tok: Token, declared: int,
+                            children: list[Token], node_names: set[str]) -> None:
+        """Lines of one node name each after the declared children: more children than the
+        count says (the count is wrong, not the lines)."""
+        extra = 0
+        while not self.at_end():
+            rest = self.line_rest(self.pos)
+            if not (rest and len(rest) == 1 and rest[0].text in node_names
+                    and rest[0].text not in (c.text for c in children)):
+                break
+            children.append(self.take())
+            extra += 1
+        if extra:
+            self.error(count_tok, f'{what} declares {declared} children but '
+                                  f'{declared + extra} are listed; set the count '
+                                  f'to {declared + extra}')
+
+    def report_legacy_headers(self, legacy_lines: list[int], arcs: list[ArcDecl]) -> None:
+        """One error for every 4-field header, with the fix for the first."""
+        shown = ', '.join(str(n) for n in legacy_lines[:8])
+        more = '' if len(legacy_lines) <= 8 else f' and {len(legacy_lines) - 8} more'
+        self.error(self.tokens[0] if not arcs else arcs[0].token,
+                   f'{len(legacy_lines)} hyper-arc header(s) have 4 fields (the legacy '
+                   'format without the LOWER column) at line(s) '
+                   f'{shown}{more}; add " -" after the cost on each, e.g. '
+                   f'"{arcs[0].name} {len(arcs[0].children)} {arcs[0].parent} '
+                   f'{arcs[0].cost_token.text} -"')
 
 
 def check_description(desc: GraphDescription, problems: list[Problem]) -> None:

@@ -8,6 +8,7 @@ import pytest
 
 from andor_planner.core.generate import write_table
 from andor_planner.core.graph import load_graph
+from andor_planner.core import policy
 from andor_planner.core.planner import HYPERARC, NODE, Planner
 
 GRAPHS = os.path.join(os.path.dirname(__file__), '..', '..', 'graphs')
@@ -15,12 +16,10 @@ N, H = NODE, HYPERARC
 
 
 def cheapest(planner: Planner):
-    """The client policy of SPEC 8: least cost, nodes before arcs on ties, then file order
-    (the feasible list is in file order, and min() keeps the first of equal keys)."""
-    items = planner.feasible()
-    assert items, 'nothing offered before the graph is solved'
-    return min(items, key=lambda ic: (float('inf') if ic[1] is None else ic[1],
-                                      ic[0].kind != NODE))[0]
+    """The client policy of SPEC 8 (the one `andor simulate` and the benchmarks use)."""
+    choice = policy.cheapest(planner.feasible())
+    assert choice is not None, 'nothing with a cost offered before the graph is solved'
+    return choice[0]
 
 
 def run_cheapest(planner: Planner, limit: int = 10_000) -> list[tuple]:
