@@ -17,7 +17,7 @@ from .view import PlannerView
 SCHEMA_FEASIBLE = 'andor_planner/feasible/1'
 SCHEMA_PLAN = 'andor_planner/plan/1'
 SCHEMA_ASSIGNMENTS = 'andor_planner/assignments/1'
-SCHEMA_EVENT = 'andor_planner/event/1'
+SCHEMA_EVENT = 'andor_planner/event/2'
 
 
 def item_json(planner: PlannerView, item: Item, cost) -> dict:
@@ -105,6 +105,7 @@ def event_document(outcome: Outcome, revision: int, source: str) -> dict:
     return {'schema': SCHEMA_EVENT, 'source': source, 'accepted': outcome.accepted,
             'action': outcome.action, 'name': outcome.name, 'graph': outcome.scope,
             'agent': outcome.agent, 'reason': outcome.reason,
+            'code': None if outcome.code is None else str(outcome.code),
             'effects': list(outcome.effects), 'revision': revision}
 
 
