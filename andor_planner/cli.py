@@ -214,7 +214,8 @@ def cmd_replay(args) -> int:
                        f'{graph.content_hash[:12]})')
     planner = Planner(graph, _agents(args),
                       auto_solve_parents=contents.header.auto_solve_parents,
-                      lower_leaves=contents.header.lower_leaves)
+                      lower_leaves=contents.header.lower_leaves,
+                      failures_to_block=contents.header.failures_to_block)
     applied = replay(planner, contents.entries, lambda m: print(m, file=sys.stderr))
     doc = plan_document(planner)
     doc['journal_entries'] = applied

@@ -55,7 +55,30 @@ def _status(planner: PlannerView, plan: list[PlanStep]) -> dict:
         'progress': {'done': done, 'remaining': remaining,
                      'fraction': round(done / total, 4) if total else 1.0},
         'human_needed': any(s.agent == planner.agents.human for s in plan),
+        'blocked': blocked_json(planner),
+        'agents': agents_json(planner),
     }
+
+
+def blocked_json(planner: PlannerView) -> list[dict]:
+    """Hyper-arcs blocked by failures (and still unsolved), with the last failure."""
+    out = []
+    for a in planner.failed_arc_ids():
+        if planner.arc_blocked(a) is not None:
+            continue            # a child was consumed since: it could not run anyway
+        item = planner.arc_item(a)
+        agent, reason = planner.arc_failed_out(a) or ('', '')
+        out.append({'graph': item.scope, 'name': item.name, 'agent': agent,
+                    'planned_agent': planner.arc_agent[a], 'reason': reason,
+                    'failures': planner.arc_failures(a)})
+    return out
+
+
+def agents_json(planner: PlannerView) -> dict[str, dict]:
+    """Every agent, available or not (with the reason)."""
+    unavailable = planner.unavailable_agents
+    return {agent: {'available': agent not in unavailable,
+                    'reason': unavailable.get(agent, '')} for agent in planner.agents.agents}
 
 
 def feasible_document(planner: PlannerView, plan: Optional[list[PlanStep]] = None) -> dict:

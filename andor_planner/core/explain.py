@@ -27,11 +27,22 @@ def why_unreachable(view: 'PlannerView', n: int, depth: int = DEPTH) -> str:
     reasons = []
     for a in node.producers[:PRODUCERS_SHOWN]:
         arc = g.arcs[a]
+        failed = view.arc_failed_out(a)
+        if failed is not None:
+            agent, why = failed
+            reasons.append(f'{arc.name} failed ({agent}' + (f': {why}' if why else '') + ')')
+            continue
         blocked = view.arc_blocked(a)
         if blocked is not None:
             child, by = blocked
             reasons.append(f'{arc.name} needs {g.nodes[child].name}, which '
                            f'{g.arcs[by].name} consumed')
+            continue
+        agent = view.arc_agent[a]
+        if not view.agent_available(agent) and not view.is_refined(a):
+            why = view.unavailable_agents[agent]
+            reasons.append(f'{arc.name} is for {agent}, who is unavailable'
+                           + (f' ({why})' if why else ''))
             continue
         missing = next((i for i in view.arc_inputs(a) if view.below(i) == INF), None)
         if missing is None:

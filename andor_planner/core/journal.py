@@ -32,12 +32,14 @@ class JournalHeader:
     lower_leaves: str
     #: Where the graph was loaded from: a hint for `andor replay`, not part of identity.
     graph_file: str = field(default='', compare=False)
+    failures_to_block: int = 1
 
     def as_dict(self) -> dict:
         return {'schema': SCHEMA_JOURNAL, 'graph': self.graph, 'graph_hash': self.graph_hash,
                 'graph_file': self.graph_file,
                 'options': {'auto_solve_parents': self.auto_solve_parents,
-                            'lower_leaves': self.lower_leaves}}
+                            'lower_leaves': self.lower_leaves,
+                            'failures_to_block': self.failures_to_block}}
 
     @classmethod
     def from_dict(cls, data: object) -> Optional['JournalHeader']:
@@ -46,9 +48,11 @@ class JournalHeader:
         options = data.get('options')
         if not isinstance(options, dict):
             return None
+        failures = options.get('failures_to_block', 1)
         return cls(str(data.get('graph_hash')), str(data.get('graph')),
                    options.get('auto_solve_parents') is True,
-                   str(options.get('lower_leaves')), str(data.get('graph_file') or ''))
+                   str(options.get('lower_leaves')), str(data.get('graph_file') or ''),
+                   failures if isinstance(failures, int) and failures >= 1 else 1)
 
 
 @dataclass(frozen=True, slots=True)

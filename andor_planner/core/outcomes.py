@@ -32,6 +32,8 @@ class RejectionCode(enum.StrEnum):
     #: The item belongs to a lower graph instance whose upper arc is not feasible.
     INACTIVE_INSTANCE = 'inactive_instance'
     UNKNOWN_AGENT = 'unknown_agent'
+    #: A failure reported for a hyper-arc that is already blocked by failures.
+    BLOCKED = 'blocked'
     #: The payload is not of a form the planner reads (or not a serialized String).
     MALFORMED = 'malformed'
     #: The report kind is neither node nor hyperarc.

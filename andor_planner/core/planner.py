@@ -22,14 +22,25 @@ from .protocol import ProtocolState
 from .view import PlannerView
 
 __all__ = ['Planner', 'Item', 'ItemKind', 'NODE', 'HYPERARC', 'OPEN', 'FEASIBLE', 'SOLVED',
-           'INF', 'LOWER_LEAVES_MODES', 'PlanStep', 'Outcome']
+           'INF', 'LOWER_LEAVES_MODES', 'PlanStep', 'Outcome', 'FAILED', 'AVAILABILITY']
+
+
+#: The actions of a failure report and of an availability change (in outcomes, events and
+#: the journal).
+FAILED = 'failed'
+AVAILABILITY = 'availability'
+
+
+def _unknown_agent(agent: str, agents: AgentConfig) -> Rejection:
+    return Rejection(Code.UNKNOWN_AGENT, f'unknown agent {agent!r}; agents are '
+                     + ', '.join(agents.agents))
 
 
 @dataclass(slots=True)
 class _Accepted:
     """One accepted report: what it was and how to take it back."""
 
-    kind: ItemKind
+    kind: str            # a report kind, or FAILED
     scope: str
     name: str
     agent: Optional[str]
@@ -41,16 +52,19 @@ class Planner(PlannerView):
 
     def __init__(self, graph: TaskGraph, agents: Optional[AgentConfig] = None, *,
                  auto_solve_parents: bool = False, lower_leaves: str = 'auto',
-                 first_revision: int = 1):
-        """`first_revision`: the revision of the initial state (a planner that replaces
+                 failures_to_block: int = 1, first_revision: int = 1):
+        """`failures_to_block`: failures after which an arc is blocked (1: the first).
+        `first_revision`: the revision of the initial state (a planner that replaces
         another, after a graph switch, starts above the old one's)."""
         if lower_leaves not in LOWER_LEAVES_MODES:
             raise ValueError(f'lower_leaves must be one of {LOWER_LEAVES_MODES}, '
                              f'not {lower_leaves!r}')
-        state = ProtocolState(graph, auto_solve_parents=auto_solve_parents,
-                              lower_leaves=lower_leaves)
+        agents = agents or AgentConfig()
+        arc_agent = tuple(agents.agent_of(graph, a.id) for a in graph.arcs)
+        state = ProtocolState(graph, arc_agent, auto_solve_parents=auto_solve_parents,
+                              lower_leaves=lower_leaves, failures_to_block=failures_to_block)
         costs = CostModel(graph, state, lower_leaves)
-        self._init_view(graph, agents or AgentConfig(), state, costs)
+        self._init_view(graph, agents, state, costs)
         self._names = NameResolver(graph)
         self.history: list[_Accepted] = []
         self._revision = first_revision - 1
@@ -80,9 +94,8 @@ class Planner(PlannerView):
                 'or a hyperarc'))
         kind = ItemKind(kind)
         if agent is not None and agent not in self.agents.agents:
-            return Outcome.rejected(kind, name, scope, Rejection(
-                Code.UNKNOWN_AGENT, f'unknown agent {agent!r}; agents are '
-                + ', '.join(self.agents.agents)), agent)
+            return Outcome.rejected(kind, name, scope, _unknown_agent(agent, self.agents),
+                                    agent)
         found = self.resolve(kind, name, scope)
         if isinstance(found, Rejection):
             return Outcome.rejected(kind, name, scope, found, agent)
@@ -108,6 +121,62 @@ class Planner(PlannerView):
             reason = f'accepted (done by {agent}, planned for {self.arc_agent[found]})'
         return Outcome(True, kind, name, item.scope, reason, agent, effects)
 
+    def report_failure(self, name: str, scope: Optional[str] = None,
+                       agent: Optional[str] = None, reason: str = '') -> Outcome:
+        """An agent tried hyper-arc `name` and could not do it. Only an offered arc can
+        fail; once it has failed `failures_to_block` times it is blocked: no longer offered,
+        and every solution through it costs infinity, so the plan moves to the best
+        remaining alternative. Its children are not consumed. Undo takes it back."""
+        if agent is not None and agent not in self.agents.agents:
+            return Outcome.rejected(FAILED, name, scope, _unknown_agent(agent, self.agents),
+                                    agent)
+        found = self.resolve(HYPERARC, name, scope)
+        if isinstance(found, Rejection):
+            return Outcome.rejected(FAILED, name, scope, found, agent)
+        item = self.arc_item(found)
+        rejection = self._state.why_not_failable(found)
+        if rejection is not None:
+            return Outcome.rejected(FAILED, name, item.scope, rejection, agent)
+        who = agent or self.arc_agent[found]
+        record = _Accepted(FAILED, item.scope, name, who)
+        state = self._state
+        state.log, state.effects = record.log, []
+        state.fail_arc(found, who, reason)
+        self._costs.update(*state.take_changes())
+        self._revision += 1
+        self.history.append(record)
+        state.log, state.effects = [], []
+        blocked = state.failed_out(found)
+        text = (f'accepted: {name} failed ({who}' + (f': {reason}' if reason else '') + ')'
+                + ('; it is blocked, the plan moves to the best alternative' if blocked
+                   else f'; {state.failures[found]} of {state.failures_to_block} failures '
+                   'before it is blocked'))
+        effects = ()
+        if self.dead_end:
+            effects = ('dead end: ' + (self.dead_end_reason() or ''),)
+        return Outcome(True, FAILED, name, item.scope, text, who, effects)
+
+    def set_availability(self, agent: str, available: bool, reason: str = '') -> Outcome:
+        """Mark an agent available or not. The arcs of an unavailable agent are not
+        assigned and every solution through them costs infinity; they stay reportable (an
+        agent who does one anyway is followed). Kept across reset; undo does not change
+        it. Marking an agent as it already is changes nothing (accepted, same revision)."""
+        if agent not in self.agents.agents:
+            return Outcome.rejected(AVAILABILITY, agent, None,
+                                    _unknown_agent(agent, self.agents), agent)
+        changed = self._state.set_available(agent, available, reason)
+        word = 'available' if available else 'unavailable'
+        if not changed:
+            return Outcome(True, AVAILABILITY, agent, None, f'{agent} is already {word}',
+                           agent)
+        self._costs.update(*self._state.take_changes())
+        self._revision += 1
+        text = f'{agent} is {word}' + (f' ({reason})' if reason else '')
+        effects = ()
+        if self.dead_end:
+            effects = ('dead end: ' + (self.dead_end_reason() or ''),)
+        return Outcome(True, AVAILABILITY, agent, None, text, agent, effects)
+
     def report_many(self, items: Iterable[tuple]) -> list[Outcome]:
         """Apply reports in order, each to the state the previous one left."""
         return [self.report(*item) for item in items]
@@ -123,7 +192,8 @@ class Planner(PlannerView):
         record = self.history.pop()
         self._state.revert(record.log)
         self._costs.update(*self._state.take_changes())
-        self._accepted -= 1
+        if record.kind != FAILED:      # a failure is no step done
+            self._accepted -= 1
         if withdraw:
             self._revision -= 1
             self._plan_cache = (-1, [])     # it may hold the withdrawn revision's plan

@@ -27,10 +27,25 @@ OPEN, FEASIBLE, SOLVED = int(Status.OPEN), int(Status.FEASIBLE), int(Status.SOLV
 class ProtocolState:
     """The mutable protocol state of one run (costs live in `costs.CostModel`)."""
 
-    def __init__(self, graph: TaskGraph, *, auto_solve_parents: bool, lower_leaves: str):
+    def __init__(self, graph: TaskGraph, arc_agent: tuple[str, ...], *,
+                 auto_solve_parents: bool, lower_leaves: str, failures_to_block: int = 1):
         g = self.graph = graph
         self.auto_solve_parents = auto_solve_parents
         self.lower_leaves = LowerLeaves(lower_leaves)
+        if failures_to_block < 1:
+            raise ValueError('failures_to_block must be at least 1')
+        #: An arc that failed this many times is blocked (not offered, costs infinity).
+        self.failures_to_block = failures_to_block
+        self.arc_agent = arc_agent
+        self.refined = tuple(a.lower is not None for a in g.arcs)
+        # A refined arc is done by whoever does its lower graph's arcs, not by its agent.
+        self._arcs_of_agent: dict[str, list[int]] = {}
+        for a, agent in enumerate(arc_agent):
+            if not self.refined[a]:
+                self._arcs_of_agent.setdefault(agent, []).append(a)
+        #: Agents marked unavailable, with the reason. The cell's state, not the run's: it
+        #: is kept across reset and is not part of the undo history.
+        self.unavailable: dict[str, str] = {}
         #: What an arc's cost depends on: its children and, refined, its lower root.
         self.inputs: tuple[tuple[int, ...], ...] = tuple(
             a.children + ((g.instances[a.lower].root,) if a.lower is not None else ())
@@ -46,7 +61,6 @@ class ProtocolState:
         self._parent = tuple(a.parent for a in g.arcs)
         self._node_instance = tuple(n.instance for n in g.nodes)
         self._arc_instance = tuple(a.instance for a in g.arcs)
-        self.refined = tuple(a.lower is not None for a in g.arcs)
         self.reset()
 
     def reset(self) -> None:
@@ -59,8 +73,15 @@ class ProtocolState:
         self.pending: list[int] = [len(a.children) for a in g.arcs]
         #: How many of an arc's children other arcs consumed (>0: it can no longer run).
         self.blocked: list[int] = [0] * n_arcs
-        #: Neither solved nor blocked: the cost model's view of an arc.
+        #: Failures reported per arc, and the last one's (agent, reason).
+        self.failures: list[int] = [0] * n_arcs
+        self.last_failure: list[Optional[tuple[str, str]]] = [None] * n_arcs
+        #: Derived, never logged: the arc is not solved, not blocked by a consumed child or
+        #: by failures, and its agent is available. What the cost model asks.
         self.can_run: list[bool] = [True] * n_arcs
+        for agent in self.unavailable:
+            for a in self._arcs_of_agent.get(agent, ()):
+                self.can_run[a] = False
         self.feasible_nodes: set[int] = set()
         self.enabled_arcs: set[int] = set()
         self._active: dict[int, bool] = {}   # instance -> active, valid until a change
@@ -118,8 +139,12 @@ class ProtocolState:
         return self.status[n] == FEASIBLE and self.instance_active(self._node_instance[n])
 
     def arc_offered(self, a: int) -> bool:
-        return (self.arc_enabled(a) and not self.refined[a]
+        return (self.arc_enabled(a) and not self.refined[a] and not self.failed_out(a)
                 and self.instance_active(self._arc_instance[a]))
+
+    def failed_out(self, a: int) -> bool:
+        """The arc failed often enough to be blocked."""
+        return self.failures[a] >= self.failures_to_block
 
     def feasible_node_ids(self) -> list[int]:
         active, of = self.instance_active, self._node_instance
@@ -128,8 +153,16 @@ class ProtocolState:
     def feasible_arc_ids(self) -> list[int]:
         active, of = self.instance_active, self._arc_instance
         status, parent, refined = self.status, self._parent, self.refined
+        failures, limit = self.failures, self.failures_to_block
         return [a for a in sorted(self.enabled_arcs)
-                if status[parent[a]] == OPEN and not refined[a] and active(of[a])]
+                if status[parent[a]] == OPEN and not refined[a] and failures[a] < limit
+                and active(of[a])]
+
+    def failed_arc_ids(self) -> list[int]:
+        """Arcs blocked by failures that could otherwise run now or later (not solved, no
+        child consumed), in file order."""
+        return [a for a, count in enumerate(self.failures)
+                if count >= self.failures_to_block and not self.arc_solved[a]]
 
     def consumer_of_child(self, a: int) -> tuple[int, int]:
         """(child, consuming arc) for a blocked arc: the first child another arc took."""
@@ -180,6 +213,20 @@ class ProtocolState:
                              'child(ren) ' + ', '.join(missing) + ' not solved')
         return None
 
+    def why_not_failable(self, a: int) -> Optional[Rejection]:
+        """None when arc a is offered now, so that it can be reported as failed."""
+        arc = self.graph.arcs[a]
+        if self.failed_out(a):
+            agent, reason = self.last_failure[a] or ('', '')
+            return Rejection(Code.BLOCKED, f'hyper-arc {arc.name} is already blocked: it '
+                             f'failed {self.failures[a]} time(s), last by {agent}'
+                             + (f' ({reason})' if reason else ''))
+        rejection = self._why_arc(a)
+        if rejection is None and self.refined[a]:
+            return Rejection(Code.NOT_OFFERED, f'hyper-arc {arc.name} is refined by a lower '
+                             'graph; report the failure of the lower graph\'s hyper-arc')
+        return rejection
+
     def inactive_rejection(self, inst: int) -> Rejection:
         g = self.graph
         scope = g.instances[inst].scope
@@ -220,13 +267,35 @@ class ProtocolState:
             container.discard(key)
 
     def _arc_changed(self, a: int) -> None:
-        self._put(self.can_run, a, not self.arc_solved[a] and not self.blocked[a])
+        self.can_run[a] = (not self.arc_solved[a] and not self.blocked[a]
+                           and self.failures[a] < self.failures_to_block
+                           and (self.refined[a] or self.arc_agent[a] not in self.unavailable))
         self.dirty_arcs.add(a)
+
+    def fail_arc(self, a: int, agent: str, reason: str) -> None:
+        """Arc a was tried and could not be done (logged, so undo takes it back)."""
+        self._put(self.failures, a, self.failures[a] + 1)
+        self._put(self.last_failure, a, (agent, reason))
+        self._active.clear()
+        self._arc_changed(a)
+
+    def set_available(self, agent: str, available: bool, reason: str = '') -> bool:
+        """Mark an agent (un)available; True when that changed anything. Not logged: it
+        is no report, and undo does not bring an agent back."""
+        if available == (agent not in self.unavailable):
+            return False
+        if available:
+            del self.unavailable[agent]
+        else:
+            self.unavailable[agent] = reason
+        for a in self._arcs_of_agent.get(agent, ()):
+            self._arc_changed(a)
+        return True
 
     def revert(self, log: list) -> None:
         """Undo the changes of `log` (newest first); the changed items become dirty."""
         node_state = (self.status, self.consumed_by)
-        arc_state = (self.arc_solved, self.blocked, self.can_run)
+        arc_state = (self.arc_solved, self.blocked, self.failures)
         for container, key, old in reversed(log):
             if isinstance(container, set):
                 if old:
@@ -239,6 +308,8 @@ class ProtocolState:
                 self.dirty_nodes.add(key)
             elif any(container is c for c in arc_state):
                 self.dirty_arcs.add(key)
+        for a in self.dirty_arcs:
+            self._arc_changed(a)
         self._active.clear()
 
     def solve_node(self, n: int) -> None:

@@ -19,8 +19,11 @@ MAX_REPORT_BYTES = 64 * 1024
 MAX_REPORT_ITEMS = 1000
 #: Names and scopes are tokens of a graph file; nothing longer is meaningful.
 MAX_NAME_LENGTH = 512
+#: The reason of a failure or an availability change: a sentence, not a document.
+MAX_REASON_LENGTH = 500
 
 _KEYS = ('name', 'graph', 'agent')
+_FAILURE_KEYS = _KEYS + ('reason',)
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,6 +33,17 @@ class ReportRequest:
     name: str
     graph: Optional[str] = None
     agent: Optional[str] = None
+    #: Why it failed (failure reports only).
+    reason: str = ''
+
+
+@dataclass(frozen=True, slots=True)
+class AvailabilityRequest:
+    """An agent leaves the cell or comes back."""
+
+    agent: str
+    available: bool
+    reason: str = ''
 
 
 def _check_token(value: object, key: str, where: str) -> str:
@@ -51,15 +65,32 @@ def _short(text: str) -> str:
     return repr(text if len(text) <= 40 else text[:37] + '...')
 
 
-def _item(value: object, where: str) -> ReportRequest:
+def _check_reason(value: object, where: str) -> str:
+    if value is None:
+        return ''
+    if not isinstance(value, str):
+        raise ReportFormatError(f'{where}: "reason" must be a string, not '
+                                f'{type(value).__name__}')
+    if len(value) > MAX_REASON_LENGTH:
+        raise ReportFormatError(f'{where}: "reason" is {len(value)} characters long (limit '
+                                f'{MAX_REASON_LENGTH}); say it in a sentence')
+    return ' '.join(value.split())
+
+
+def _check_keys(value: dict, allowed: tuple[str, ...], where: str) -> None:
+    unknown = [k for k in value if k not in allowed]
+    if unknown:
+        hint = ' (write "graph" for the scope)' if 'scope' in unknown else ''
+        shown = ', '.join(_short(str(k)) for k in unknown[:5])
+        raise ReportFormatError(f'{where}: unknown key(s) {shown}{hint}; allowed keys are '
+                                + ', '.join(allowed))
+
+
+def _item(value: object, where: str, keys: tuple[str, ...] = _KEYS) -> ReportRequest:
     if isinstance(value, str):
         return ReportRequest(_check_token(value, 'name', where))
     if isinstance(value, dict):
-        unknown = [k for k in value if k not in _KEYS]
-        if unknown:
-            hint = ' (write "graph" for the scope)' if 'scope' in unknown else ''
-            raise ReportFormatError(f'{where}: unknown key(s) {", ".join(map(repr, unknown))}'
-                                    f'{hint}; allowed keys are name, graph, agent')
+        _check_keys(value, keys, where)
         if 'name' not in value:
             raise ReportFormatError(f'{where}: missing "name"')
         name = _check_token(value['name'], 'name', where)
@@ -67,13 +98,36 @@ def _item(value: object, where: str) -> ReportRequest:
         agent = value.get('agent')
         return ReportRequest(name,
                              None if graph is None else _check_token(graph, 'graph', where),
-                             None if agent is None else _check_token(agent, 'agent', where))
+                             None if agent is None else _check_token(agent, 'agent', where),
+                             _check_reason(value.get('reason'), where))
     raise ReportFormatError(f'{where}: expected a name or an object {{"name": ..., '
                             f'"graph": ...}}, not {type(value).__name__}')
 
 
-def parse_report(payload: Union[str, bytes]) -> list[ReportRequest]:
-    """Parse one payload into its items, or raise ReportFormatError saying why not."""
+def parse_availability(payload: Union[str, bytes]) -> AvailabilityRequest:
+    """``{"agent": "human", "available": false, "reason": "stepped away"}``."""
+    text = _text(payload)
+    try:
+        value = json.loads(text)
+    except RecursionError:
+        raise ReportFormatError('availability JSON is nested too deeply') from None
+    except ValueError as err:
+        raise ReportFormatError('an availability change is a JSON object {"agent": ..., '
+                                f'"available": true|false, "reason": ...}}: {err}') from None
+    if not isinstance(value, dict):
+        raise ReportFormatError('an availability change is a JSON object {"agent": ..., '
+                                '"available": true|false, "reason": ...}')
+    _check_keys(value, ('agent', 'available', 'reason'), 'availability')
+    if 'agent' not in value or not isinstance(value.get('available'), bool):
+        raise ReportFormatError('availability: "agent" (a name) and "available" (true or '
+                                'false) are required')
+    return AvailabilityRequest(_check_token(value['agent'], 'agent', 'availability'),
+                               value['available'],
+                               _check_reason(value.get('reason'), 'availability'))
+
+
+def _text(payload: Union[str, bytes]) -> str:
+    """The payload as text, within the size limit."""
     if isinstance(payload, bytes):
         if len(payload) > MAX_REPORT_BYTES:
             raise ReportFormatError(f'report of {len(payload)} bytes is above the limit of '
@@ -85,7 +139,14 @@ def parse_report(payload: Union[str, bytes]) -> list[ReportRequest]:
     if len(payload) > MAX_REPORT_BYTES or len(payload.encode('utf-8', 'replace')) > \
             MAX_REPORT_BYTES:
         raise ReportFormatError(f'report is above the limit of {MAX_REPORT_BYTES} bytes')
-    text = payload.strip()
+    return payload
+
+
+def parse_report(payload: Union[str, bytes], failure: bool = False) -> list[ReportRequest]:
+    """Parse one payload into its items, or raise ReportFormatError saying why not. A
+    `failure` report's objects may also carry a "reason"."""
+    keys = _FAILURE_KEYS if failure else _KEYS
+    text = _text(payload).strip()
     if not text:
         raise ReportFormatError('empty report: send a name, {"name": ..., "graph": ...} '
                                 'or a list of them')
@@ -103,5 +164,5 @@ def parse_report(payload: Union[str, bytes]) -> list[ReportRequest]:
         if len(value) > MAX_REPORT_ITEMS:
             raise ReportFormatError(f'report lists {len(value)} items; the limit is '
                                     f'{MAX_REPORT_ITEMS} per message')
-        return [_item(v, f'item {i}') for i, v in enumerate(value)]
-    return [_item(value, 'report')]
+        return [_item(v, f'item {i}', keys) for i, v in enumerate(value)]
+    return [_item(value, 'report', keys)]

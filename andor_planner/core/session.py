@@ -16,9 +16,9 @@ from .journal import (JournalDamaged, JournalHeader, JournalWriter, move_aside,
                       read_journal)
 from .items import HYPERARC, NODE
 from .outcomes import excerpt, Outcome, Rejection, RejectionCode as Code
-from .planner import Planner
+from .planner import AVAILABILITY, FAILED, Planner
 from .problems import JournalError, ReportFormatError
-from .reports import parse_report, ReportRequest
+from .reports import parse_availability, parse_report, ReportRequest
 
 
 class Session:
@@ -26,10 +26,10 @@ class Session:
 
     def __init__(self, graph: TaskGraph, agents: Optional[AgentConfig] = None, *,
                  auto_solve_parents: bool = False, lower_leaves: str = 'auto',
-                 journal_file: Optional[str] = None,
+                 failures_to_block: int = 1, journal_file: Optional[str] = None,
                  log: Optional[Callable[[str], None]] = None):
         self.planner = Planner(graph, agents, auto_solve_parents=auto_solve_parents,
-                               lower_leaves=lower_leaves)
+                               lower_leaves=lower_leaves, failures_to_block=failures_to_block)
         self.graph = graph
         self.journal_file = journal_file or None
         self.journal_error: Optional[str] = None
@@ -45,28 +45,38 @@ class Session:
     def header(self) -> JournalHeader:
         return JournalHeader(self.graph.content_hash, self.graph.top.scope,
                              self.planner.auto_solve_parents, self.planner.lower_leaves,
-                             os.path.abspath(self.graph.path))
+                             os.path.abspath(self.graph.path),
+                             self.planner.failures_to_block)
 
     # ------------------------------------------------------------------------------------
     def submit(self, kind: str, payload: Union[str, bytes]) -> list[Outcome]:
         """Parse a payload (bare name, JSON object or list) and apply its items in order.
         A payload that cannot be read is one rejected outcome; nothing is applied."""
+        if kind == AVAILABILITY:
+            return [self.submit_availability(payload)]
         try:
-            items = parse_report(payload)
+            items = parse_report(payload, failure=kind == FAILED)
         except ReportFormatError as err:
-            text = payload if isinstance(payload, str) else payload[:200].decode(
-                'utf-8', 'replace')
-            return [Outcome.rejected(kind, excerpt(text), None, Rejection(
-                Code.MALFORMED, f'malformed report: {err}'))]
+            return [_malformed(kind, payload, err)]
         return self.submit_items(kind, items)
+
+    def submit_availability(self, payload: Union[str, bytes]) -> Outcome:
+        """Parse ``{"agent", "available", "reason"}`` and apply it."""
+        try:
+            request = parse_availability(payload)
+        except ReportFormatError as err:
+            return _malformed(AVAILABILITY, payload, err)
+        return self.set_availability(request.agent, request.available, request.reason)
 
     def submit_all(self, reports: Sequence[tuple[str, Union[str, bytes]]]
                    ) -> list[list[Outcome]]:
         """`submit` for several (kind, payload) reports in order, with one fsync for all of
         them: every change accepted is on disk when this returns. If the journal fails,
         none of the batch's changes is kept: its accepted reports are taken back, from the
-        state and the journal, and answered as refused."""
-        if self._journal is None or self.journal_error or self.closed:
+        state and the journal, and answered as refused. (Availability changes are not
+        reports that undo can take back: a batch holding one is applied one at a time.)"""
+        if self._journal is None or self.journal_error or self.closed or any(
+                kind == AVAILABILITY for kind, _ in reports):
             return [self.submit(kind, payload) for kind, payload in reports]
         start = self._journal.end
         self._sync_each = False
@@ -89,7 +99,37 @@ class Session:
                  for outcome in outcomes] for outcomes in results]
 
     def submit_items(self, kind: str, items: list[ReportRequest]) -> list[Outcome]:
+        if kind == FAILED:
+            return [self.report_failure(item.name, item.graph, item.agent, item.reason)
+                    for item in items]
         return [self.report(kind, item.name, item.graph, item.agent) for item in items]
+
+    def report_failure(self, name: str, scope: Optional[str] = None,
+                       agent: Optional[str] = None, reason: str = '') -> Outcome:
+        """A hyper-arc an agent tried and could not do (see `Planner.report_failure`)."""
+        refusal = self._refusal()
+        if refusal is not None:
+            return Outcome.rejected(FAILED, name, scope, refusal, agent)
+        outcome = self.planner.report_failure(name, scope, agent, reason)
+        if outcome.accepted and not self._record({
+                'op': FAILED, 'graph': outcome.scope, 'name': name, 'agent': outcome.agent,
+                'reason': reason}):
+            self.planner.undo(withdraw=True)
+            return _refused(outcome, self.journal_error)
+        return outcome
+
+    def set_availability(self, agent: str, available: bool, reason: str = '') -> Outcome:
+        """Mark an agent available or not (see `Planner.set_availability`); journaled
+        before it is applied."""
+        refusal = self._refusal()
+        if refusal is not None:
+            return Outcome.rejected(AVAILABILITY, agent, None, refusal, agent)
+        planner = self.planner
+        if agent in planner.agents.agents and planner.agent_available(agent) != available \
+                and not self._record({'op': AVAILABILITY, 'agent': agent,
+                                      'available': available, 'reason': reason}):
+            return Outcome.rejected(AVAILABILITY, agent, None, self._refusal(), agent)
+        return planner.set_availability(agent, available, reason)
 
     def report(self, kind: str, name: str, scope: Optional[str] = None,
                agent: Optional[str] = None) -> Outcome:
@@ -215,6 +255,31 @@ def replay(planner: Planner, entries, log: Callable[[str], None]) -> int:
                 log(f'journal line {number}: {entry.get("kind")} {entry.get("name")} was '
                     f'not accepted on replay ({outcome.reason}); skipped')
                 continue
+        elif op == FAILED:
+            name, scope, agent, reason = (entry.get(key) for key in (
+                'name', 'graph', 'agent', 'reason'))
+            if not isinstance(name, str) or not all(
+                    value is None or isinstance(value, str)
+                    for value in (scope, agent, reason)):
+                log(f'journal line {number}: a failure whose name, graph, agent or reason is '
+                    'not a string; skipped')
+                continue
+            if agent is not None and agent not in planner.agents.agents:
+                agent = None
+            outcome = planner.report_failure(name, scope, agent, reason or '')
+            if not outcome.accepted:
+                log(f'journal line {number}: failure of {name} was not accepted on replay '
+                    f'({outcome.reason}); skipped')
+                continue
+        elif op == AVAILABILITY:
+            agent, available = entry.get('agent'), entry.get('available')
+            reason = entry.get('reason') or ''
+            if not isinstance(agent, str) or not isinstance(available, bool) or \
+                    not isinstance(reason, str) or agent not in planner.agents.agents:
+                log(f'journal line {number}: an availability change for an unknown agent '
+                    'or of the wrong form; skipped')
+                continue
+            planner.set_availability(agent, available, reason)
         elif op == 'undo':
             planner.undo()
         elif op == 'reset':
@@ -224,6 +289,13 @@ def replay(planner: Planner, entries, log: Callable[[str], None]) -> int:
             continue
         applied += 1
     return applied
+
+
+def _malformed(kind: str, payload: Union[str, bytes], err: Exception) -> Outcome:
+    text = payload[:200] if isinstance(payload, str) else payload[:200].decode(
+        'utf-8', 'replace')
+    return Outcome.rejected(kind, excerpt(text), None, Rejection(
+        Code.MALFORMED, f'malformed report: {err}'))
 
 
 def _refused(outcome: Outcome, journal_error: Optional[str]) -> Outcome:

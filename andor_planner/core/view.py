@@ -39,7 +39,7 @@ class PlannerView:
         self.agents = agents
         self._state = state
         self._costs = costs
-        self.arc_agent = tuple(agents.agent_of(graph, a.id) for a in graph.arcs)
+        self.arc_agent = state.arc_agent
         self._node_items = tuple(Item(NODE, n.id, graph.instances[n.instance].scope, n.name)
                                  for n in graph.nodes)
         self._arc_items = tuple(Item(HYPERARC, a.id, graph.instances[a.instance].scope,
@@ -110,6 +110,30 @@ class PlannerView:
     def arc_blocked(self, a: int) -> Optional[tuple[int, int]]:
         """(child, consuming arc) when another arc consumed a child of a, else None."""
         return self._state.consumer_of_child(a) if self._state.blocked[a] else None
+
+    def arc_failures(self, a: int) -> int:
+        """How many times arc a was reported failed in this run."""
+        return self._state.failures[a]
+
+    def arc_failed_out(self, a: int) -> Optional[tuple[str, str]]:
+        """(agent, reason) of the last failure when failures block arc a, else None."""
+        return self._state.last_failure[a] if self._state.failed_out(a) else None
+
+    def failed_arc_ids(self) -> list[int]:
+        """Arcs blocked by failures (not solved), in file order."""
+        return self._state.failed_arc_ids()
+
+    @property
+    def failures_to_block(self) -> int:
+        return self._state.failures_to_block
+
+    @property
+    def unavailable_agents(self) -> dict[str, str]:
+        """Agent -> reason, for the agents marked unavailable (a copy)."""
+        return dict(self._state.unavailable)
+
+    def agent_available(self, agent: str) -> bool:
+        return agent not in self._state.unavailable
 
     def instance_active(self, inst: int) -> bool:
         """A lower instance is active while its upper arc is feasible and unsolved."""
