@@ -32,6 +32,10 @@ class _Failure(Exception):
     """An ordinary error: print it, exit 1, no traceback."""
 
 
+class _Usage(Exception):
+    """A command line that cannot be run as given: print it, exit 2."""
+
+
 def _fmt(cost) -> str:
     return 'null' if cost_json(cost) is None else format_cost(cost)
 
@@ -151,17 +155,34 @@ def cmd_plan(args) -> int:
     return EXIT_OK
 
 
+def _failure_plan(args, graph: TaskGraph) -> set[tuple[str, str]]:
+    """The arcs --fail names, as (scope, name); each must exist."""
+    planned = set()
+    for scoped in args.fail or ():
+        scope, _, name = scoped.rpartition(':')
+        if (scope, name) not in graph.arc_index:
+            known = ', '.join(f'{graph.scope_of_arc(a)}:{graph.arcs[a].name}'
+                              for a in graph.arcs_by_name.get(name, [])[:4])
+            raise _Usage(f'--fail {scoped}: no hyper-arc {name!r} in graph {scope or "?"}; '
+                         'write SCOPE:ARC' + (f', e.g. {known}' if known else
+                                              ' (see "andor show --json" for the scopes)'))
+        planned.add((scope, name))
+    return planned
+
+
 def cmd_simulate(args) -> int:
     graph = _load(args.file, quiet=args.json)
+    to_fail = _failure_plan(args, graph)
     session = Session(graph, _agents(args), auto_solve_parents=args.auto_solve_parents,
                       lower_leaves=args.lower_leaves, journal_file=args.journal,
+                      failures_to_block=args.failures_to_block,
                       log=lambda message: print(message, file=sys.stderr))
     if session.journal_error:
         session.close()
         raise _Failure(f'{session.journal_error}; fix the path or leave out --journal')
     planner = session.planner
     rng = random.Random(args.seed)
-    step = 0
+    step = failures = 0
     limit = 4 * (len(graph.nodes) + len(graph.arcs)) + 10
     while not planner.solved and not planner.dead_end and step < limit:
         feasible = planner.feasible()
@@ -169,29 +190,41 @@ def cmd_simulate(args) -> int:
         if choice is None:
             break
         item, _ = choice
+        fails = item.kind == HYPERARC and (
+            (item.scope, item.name) in to_fail
+            or (args.fail_rate > 0 and rng.random() < args.fail_rate))
+        to_fail.discard((item.scope, item.name))
         if args.json:
             print(dumps({'step': step,
                          'feasible': [item_json(planner, i, c) for i, c in feasible],
-                         'chosen': item_json(planner, item, choice[1])}))
+                         'chosen': item_json(planner, item, choice[1]),
+                         'outcome': 'failed' if fails else 'done'}))
         else:
             shown = ', '.join(f'{"N" if i.kind == NODE else "H"} '
                               f'{i.name if i.scope == graph.top.scope else i.scope + ":" + i.name}'
                               f' {_fmt(c)}' for i, c in feasible)
-            print(f'step {step} feasible: {shown}  -> solve {item.kind} {item.name}')
-        outcome = session.report(item.kind, item.name, item.scope)
+            verb = 'FAILS' if fails else 'solve'
+            print(f'step {step} feasible: {shown}  -> {verb} {item.kind} {item.name}')
+        if fails:
+            outcome = session.report_failure(item.name, item.scope,
+                                             reason='simulated failure')
+            failures += 1
+        else:
+            outcome = session.report(item.kind, item.name, item.scope)
         if not outcome.accepted:  # pragma: no cover - the planner offered it
             raise _Failure(f'the planner rejected an offered item: {outcome.reason}')
         step += 1
-    summary = {'solved': planner.solved, 'steps': step, 'dead_end': planner.dead_end,
-               'dead_end_reason': planner.dead_end_reason(),
+    summary = {'solved': planner.solved, 'steps': step, 'failures': failures,
+               'dead_end': planner.dead_end, 'dead_end_reason': planner.dead_end_reason(),
                'remaining_cost': cost_json(planner.remaining_cost)}
     session.close()
+    failed = f' ({failures} failed)' if failures else ''
     if args.json:
         print(dumps(summary))
     elif planner.solved:
-        print(f'solved in {step} steps')
+        print(f'solved in {step} steps{failed}')
     else:
-        print(f'dead end after {step} steps: {summary["dead_end_reason"]}')
+        print(f'dead end after {step} steps{failed}: {summary["dead_end_reason"]}')
     return EXIT_OK if planner.solved else EXIT_FAILED
 
 
@@ -260,6 +293,16 @@ def _positive(text: str) -> int:
     return value
 
 
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError('must be between 0 and 1')
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='andor', description='Load, check and plan hierarchical AND/OR task graphs '
@@ -307,6 +350,14 @@ def build_parser() -> argparse.ArgumentParser:
                    'random: any feasible item')
     p.add_argument('--seed', type=int, default=0, help='seed of the random policy')
     p.add_argument('--journal', metavar='FILE', help='journal the run (resumes if it exists)')
+    p.add_argument('--fail', action='append', metavar='SCOPE:ARC',
+                   help='the simulated executor reports this hyper-arc as failed the first '
+                   'time it is chosen, then goes on (repeatable), e.g. '
+                   'TableAssembly:h1:ConnectLegPlate:h2')
+    p.add_argument('--fail-rate', type=_probability, default=0.0, metavar='P',
+                   help='each chosen hyper-arc fails with probability P (seeded by --seed)')
+    p.add_argument('--failures-to-block', type=_positive, default=1, metavar='N',
+                   help='failures after which a hyper-arc is blocked (default 1)')
     p.add_argument('--json', action='store_true', help='one JSON object per step, then a '
                    'summary line')
     p.set_defaults(run=cmd_simulate)
@@ -346,6 +397,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except _Failure as err:
         print(f'andor: {err}', file=sys.stderr)
         return EXIT_FAILED
+    except _Usage as err:
+        print(f'andor: {err}', file=sys.stderr)
+        return EXIT_USAGE
     except BrokenPipeError:  # pragma: no cover - `andor ... | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK

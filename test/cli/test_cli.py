@@ -179,3 +179,39 @@ def test_simulate_with_an_unwritable_journal_says_so(tmp_path, flat1):
     assert out.returncode == 1
     assert 'Not a directory' in out.stderr and 'leave out --journal' in out.stderr
     assert 'Traceback' not in out.stderr
+
+
+SHIPPED = os.path.join(os.path.dirname(__file__), '..', '..', 'graphs', 'TableAssembly.txt')
+LEG1 = 'TableAssembly:h1:ConnectLegPlate'
+
+
+def test_simulate_with_failures_routes_around_them(tmp_path):
+    out = andor('simulate', SHIPPED, '--fail', f'{LEG1}:h2', '--fail', f'{LEG1}:h3',
+                '--json', '--journal', str(tmp_path / 'run.jsonl'))
+    assert out.returncode == 0, out.stderr
+    *steps, summary = [json.loads(line) for line in out.stdout.splitlines()]
+    failed = [s['chosen']['name'] for s in steps if s['outcome'] == 'failed']
+    assert failed == ['h2', 'h3']
+    after = steps[[s['outcome'] for s in steps].index('failed', 6) + 1]['chosen']
+    assert (after['graph'], after['name'], after['agent']) == (LEG1, 'h4_human', 'human')
+    assert summary['solved'] and summary['failures'] == 2
+    # The journal holds the failures: replaying it gives the solved state.
+    replayed = json.loads(andor('replay', str(tmp_path / 'run.jsonl'), '--json').stdout)
+    assert replayed['solved'] and replayed['journal_entries'] == len(steps)
+
+
+def test_simulate_with_a_failure_rate_is_reproducible_and_ends():
+    runs = [andor('simulate', SHIPPED, '--fail-rate', '0.3', '--seed', '4', '--json')
+            for _ in range(2)]
+    assert runs[0].stdout == runs[1].stdout
+    summary = json.loads(runs[0].stdout.splitlines()[-1])
+    assert summary['solved'] or summary['dead_end_reason']
+    assert summary['failures'] == sum('"outcome":"failed"' in line
+                                      for line in runs[0].stdout.splitlines())
+
+
+def test_simulate_refuses_a_failure_of_an_arc_that_does_not_exist():
+    out = andor('simulate', SHIPPED, '--fail', 'TableAssembly:h9')
+    assert out.returncode == 2 and "no hyper-arc 'h9'" in out.stderr
+    out = andor('simulate', SHIPPED, '--fail-rate', '1.5')
+    assert out.returncode == 2

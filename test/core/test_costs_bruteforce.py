@@ -18,6 +18,7 @@ from typing import Optional
 
 import pytest
 
+from andor_planner.core.agents import AgentConfig
 from andor_planner.core.costs import CostModel
 from andor_planner.core.graph import load_graph
 from andor_planner.core.planner import FEASIBLE, HYPERARC, NODE, OPEN, Planner, SOLVED
@@ -109,9 +110,13 @@ class Enumerator:
         return self.p.graph.nodes[n].cost
 
     def usable(self, a: int) -> bool:
+        """Not solved, no child consumed, not blocked by failures, and (unless refined: its
+        lower graph's arcs are what agents do) its agent is available."""
         p = self.p
-        return not p.arc_solved(a) and all(p.consumer(c) is None
-                                           for c in p.graph.arcs[a].children)
+        arc = p.graph.arcs[a]
+        return (not p.arc_solved(a) and all(p.consumer(c) is None for c in arc.children)
+                and p.arc_failures(a) < p.failures_to_block
+                and (arc.lower is not None or p.agent_available(p.arc_agent[a])))
 
     def solutions(self, n: int) -> list[tuple[Fraction, frozenset]]:
         if n in self.memo:
@@ -183,7 +188,7 @@ def expected_offered(p: Planner) -> tuple[set, set]:
 
     nodes = {n.id for n in g.nodes if p.node_status(n.id) == FEASIBLE and active(n.instance)}
     arcs = {a.id for a in g.arcs if a.lower is None and arc_feasible(a.id)
-            and active(a.instance)}
+            and p.arc_failures(a.id) < p.failures_to_block and active(a.instance)}
     return nodes, arcs
 
 
@@ -243,18 +248,29 @@ def check_state(p: Planner, executable: bool = False) -> None:
         kept.below, kept.arc_below, kept.regret, kept.arc_regret)
 
 
-def play(p: Planner, rng: random.Random, max_steps: int = 40, tree: bool = False) -> int:
-    """Random valid reports (and a few undos); check after each; undo to the start."""
+def play(p: Planner, rng: random.Random, max_steps: int = 40, tree: bool = False,
+         failures: bool = False) -> int:
+    """Random valid reports (and a few undos; with `failures` also failed arcs and agents
+    leaving and coming back); check after each; undo to the start."""
     start = snapshot(p)
     check_state(p, tree)
     for _ in range(max_steps):
         if p.solved or p.dead_end:
             break
         items = p.feasible()
+        arcs = [item for item, _ in items if item.kind == HYPERARC]
+        roll = rng.random()
         if not items:
             break
-        if p.history and rng.random() < 0.15:
+        if p.history and roll < 0.15:
             assert p.undo().accepted
+        elif failures and arcs and roll < 0.3:
+            item = rng.choice(arcs)
+            outcome = p.report_failure(item.name, item.scope, reason='test')
+            assert outcome.accepted, outcome.reason
+        elif failures and roll < 0.38:
+            agent = rng.choice(p.agents.agents)
+            assert p.set_availability(agent, not p.agent_available(agent)).accepted
         else:
             item = rng.choice(items)[0]
             outcome = p.report(item.kind, item.name, item.scope)
@@ -263,14 +279,25 @@ def play(p: Planner, rng: random.Random, max_steps: int = 40, tree: bool = False
     steps = len(p.history)
     while p.history:
         assert p.undo().accepted
+        check_state(p, tree)
+    for agent in p.agents.agents:      # availability is the cell's, not undone
+        assert p.set_availability(agent, True).accepted
     assert snapshot(p) == start
     return steps
 
 
-def load_planner(path: str, rng: random.Random) -> Optional[Planner]:
+def load_planner(path: str, rng: random.Random, agents: bool = False
+                 ) -> Optional[Planner]:
+    """A planner on a random graph; with `agents`, about half the arc names go to the
+    human and failures may need one to three reports to block an arc."""
     graph = load_graph(path)
-    planner = Planner(graph, auto_solve_parents=rng.random() < 0.3,
-                      lower_leaves=rng.choice(['auto', 'report']))
+    config = None
+    if agents:
+        config = AgentConfig(assign={a.name: 'human' for a in graph.arcs
+                                     if rng.random() < 0.5})
+    planner = Planner(graph, config, auto_solve_parents=rng.random() < 0.3,
+                      lower_leaves=rng.choice(['auto', 'report']),
+                      failures_to_block=rng.choice([1, 1, 2, 3]) if agents else 1)
     if count_trees(planner) > MAX_TREES:
         return None
     return planner
@@ -322,6 +349,31 @@ def test_hierarchical_costs_equal_enumeration(tmp_path, seed):
         for _ in range(3):
             played += play(planner, rng, max_steps=60, tree=True)
     assert played > 0
+
+
+@pytest.mark.parametrize('seed', range(30))
+def test_costs_equal_enumeration_with_failures_and_absent_agents(tmp_path, seed):
+    """Failed arcs and unavailable agents, on trees, DAGs and hierarchies: after every
+    failure, undo and availability change the costs equal exhaustive enumeration."""
+    rng = random.Random(9000 + seed)
+    folder = tmp_path / 'f'
+    shape = seed % 3
+    if shape == 0:
+        path = write_file(folder, 'Tree.txt', random_tree('Tree', rng))
+    elif shape == 1:
+        path = write_file(folder, 'Dag.txt', random_dag('Dag', rng, rng.randint(3, 9)))
+    else:
+        write_file(folder, 'Low.txt', random_tree('Low', rng, max_depth=2, max_nodes=5))
+        path = write_file(folder, 'Top.txt', random_tree('Top', rng, ('Low',), max_depth=2,
+                                                         max_nodes=6))
+    played = 0
+    for _ in range(4):
+        planner = load_planner(path, rng, agents=True)
+        if planner is None:
+            continue
+        for _ in range(3):
+            played += play(planner, rng, max_steps=60, tree=shape != 1, failures=True)
+    assert played > 0 or planner is None
 
 
 def test_random_hierarchies_really_have_lower_instances(tmp_path):
