@@ -170,6 +170,24 @@ def _failure_plan(args, graph: TaskGraph) -> set[tuple[str, str]]:
     return planned
 
 
+def _print_step(as_json: bool, planner: Planner, step: int, feasible: list, choice: tuple,
+                fails: bool) -> None:
+    """One step of a simulated run: what was offered and what the client did."""
+    item = choice[0]
+    if as_json:
+        print(dumps({'step': step,
+                     'feasible': [item_json(planner, i, c) for i, c in feasible],
+                     'chosen': item_json(planner, item, choice[1]),
+                     'outcome': 'failed' if fails else 'done'}))
+        return
+    top = planner.graph.top.scope
+    shown = ', '.join(f'{"N" if i.kind == NODE else "H"} '
+                      f'{i.name if i.scope == top else i.scoped_name} {_fmt(c)}'
+                      for i, c in feasible)
+    print(f'step {step} feasible: {shown}  -> {"FAILS" if fails else "solve"} '
+          f'{item.kind} {item.name}')
+
+
 def cmd_simulate(args) -> int:
     graph = _load(args.file, quiet=args.json)
     to_fail = _failure_plan(args, graph)
@@ -189,22 +207,12 @@ def cmd_simulate(args) -> int:
         choice = POLICIES[args.policy](feasible, rng)
         if choice is None:
             break
-        item, _ = choice
+        item = choice[0]
         fails = item.kind == HYPERARC and (
             (item.scope, item.name) in to_fail
             or (args.fail_rate > 0 and rng.random() < args.fail_rate))
         to_fail.discard((item.scope, item.name))
-        if args.json:
-            print(dumps({'step': step,
-                         'feasible': [item_json(planner, i, c) for i, c in feasible],
-                         'chosen': item_json(planner, item, choice[1]),
-                         'outcome': 'failed' if fails else 'done'}))
-        else:
-            shown = ', '.join(f'{"N" if i.kind == NODE else "H"} '
-                              f'{i.name if i.scope == graph.top.scope else i.scope + ":" + i.name}'
-                              f' {_fmt(c)}' for i, c in feasible)
-            verb = 'FAILS' if fails else 'solve'
-            print(f'step {step} feasible: {shown}  -> {verb} {item.kind} {item.name}')
+        _print_step(args.json, planner, step, feasible, choice, fails)
         if fails:
             outcome = session.report_failure(item.name, item.scope,
                                              reason='simulated failure')

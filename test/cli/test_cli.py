@@ -52,7 +52,7 @@ def test_simulate_json_lines_and_summary(flat1):
     assert rows[0]['chosen']['name'] == 'Plate_initPose'
     step4 = {i['name']: (i['cost'], i['agent']) for i in rows[4]['feasible']}
     assert step4 == {'h1': (4, 'robot'), 'h2': (2, 'robot'), 'h5_human': (6, 'human')}
-    assert rows[-1] == {'solved': True, 'steps': 8, 'dead_end': False,
+    assert rows[-1] == {'solved': True, 'steps': 8, 'failures': 0, 'dead_end': False,
                         'dead_end_reason': None, 'remaining_cost': 0}
 
 
