@@ -12,7 +12,7 @@ import sys
 from typing import Optional, Sequence
 
 from . import __version__
-from .core.agents import AgentConfig, AgentsFileError, load_agents_file
+from .core.agents import agent_config, AgentConfig, AgentsFileError
 from .core.documents import cost_json, dumps, item_json, plan_document
 from .core.dot import to_dot
 from .core.generate import write_table
@@ -50,14 +50,11 @@ def _load(path: str, quiet: bool = False) -> TaskGraph:
 
 
 def _agents(args) -> AgentConfig:
-    if getattr(args, 'agents_file', None):
-        try:
-            return load_agents_file(args.agents_file, human_suffix=args.human_suffix)
-        except AgentsFileError as err:
-            raise _Failure(str(err)) from None
-    if args.human_suffix is not None:
-        return AgentConfig(human_suffix=args.human_suffix)
-    return AgentConfig()
+    try:
+        return agent_config(getattr(args, 'agents_file', None),
+                            human_suffix=args.human_suffix, where='--human-suffix')
+    except AgentsFileError as err:
+        raise _Failure(str(err)) from None
 
 
 def _planner(args, quiet: bool = False) -> Planner:

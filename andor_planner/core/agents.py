@@ -14,6 +14,7 @@ An agents file (YAML) can name more than two agents and assign arcs to them::
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import os
 import re
 from typing import Optional
 
@@ -127,3 +128,18 @@ def load_agents_file(path: str, **overrides) -> AgentConfig:
     except yaml.YAMLError as err:
         raise AgentsFileError(f'{path}: not valid YAML: {err}') from None
     return agent_config_from_dict(data, path, **overrides)
+
+
+def agent_config(agents_file: Optional[str] = None, *, human_suffix: Optional[str] = None,
+                 human: Optional[str] = None, default: Optional[str] = None,
+                 where: str = 'agent options') -> AgentConfig:
+    """The agents of a run, the one rule of every face (the node, the command line).
+
+    Start from the agents file (none or '': the `_human` naming convention alone); every
+    value given explicitly overrides the file, None defers to it. `where` names the source
+    of the explicit values in errors when there is no file. Raises AgentsFileError.
+    """
+    overrides = {'human_suffix': human_suffix, 'human': human, 'default': default}
+    if agents_file:
+        return load_agents_file(os.path.expanduser(agents_file), **overrides)
+    return agent_config_from_dict({}, where, **overrides)

@@ -15,7 +15,7 @@ from .planner import HYPERARC, Item, NODE, Outcome, PlanStep, Planner
 SCHEMA_FEASIBLE = 'andor_planner/feasible/1'
 SCHEMA_PLAN = 'andor_planner/plan/1'
 SCHEMA_ASSIGNMENTS = 'andor_planner/assignments/1'
-SCHEMA_EVENT = 'andor_planner/event/1'
+SCHEMA_EVENT = 'andor_planner/event/2'
 
 
 def cost_json(value) -> Optional[float]:
@@ -108,8 +108,10 @@ def assignments_document(planner: Planner,
 
 
 def event_document(outcome: Outcome, revision: int, source: str) -> dict:
-    """One report, undo or reset, accepted or rejected, with the reason."""
+    """One report, undo or reset, accepted or rejected: `code` (a RejectionCode's value,
+    null when accepted) for programs, `reason` for people. Schema 2 added `code`."""
     return {'schema': SCHEMA_EVENT, 'source': source, 'accepted': outcome.accepted,
+            'code': None if outcome.code is None else str(outcome.code),
             'action': outcome.action, 'name': outcome.name, 'graph': outcome.scope,
             'agent': outcome.agent, 'reason': outcome.reason,
             'effects': list(outcome.effects), 'revision': revision}

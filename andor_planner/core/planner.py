@@ -76,7 +76,8 @@ class Planner:
     """Tracks one run of a loaded task graph: reports in, feasible items and costs out."""
 
     def __init__(self, graph: TaskGraph, agents: Optional[AgentConfig] = None, *,
-                 auto_solve_parents: bool = False, lower_leaves: str = 'auto'):
+                 auto_solve_parents: bool = False, lower_leaves: str = 'auto',
+                 first_revision: int = 1):
         if lower_leaves not in LOWER_LEAVES_MODES:
             raise ValueError(f'lower_leaves must be one of {LOWER_LEAVES_MODES}, '
                              f'not {lower_leaves!r}')
@@ -122,6 +123,9 @@ class Planner:
         self._refined = tuple(a.lower is not None for a in g.arcs)
         self._active: dict[int, bool] = {}   # instance -> active, valid for one revision
         self._names: dict[str, tuple[str, ...]] = {}   # kind -> sorted names, for hints
+        # The initial state is revision `first_revision`: a planner that takes over from
+        # another (a graph switch in the node) goes on counting above the old one's.
+        self._counters = [0, first_revision - 1]
         self.reset()
 
     # ------------------------------------------------------------------------------------

@@ -25,9 +25,9 @@ class Session:
     def __init__(self, graph: TaskGraph, agents: Optional[AgentConfig] = None, *,
                  auto_solve_parents: bool = False, lower_leaves: str = 'auto',
                  journal_file: Optional[str] = None,
-                 log: Optional[Callable[[str], None]] = None):
+                 log: Optional[Callable[[str], None]] = None, first_revision: int = 1):
         self.planner = Planner(graph, agents, auto_solve_parents=auto_solve_parents,
-                               lower_leaves=lower_leaves)
+                               lower_leaves=lower_leaves, first_revision=first_revision)
         self.graph = graph
         self.journal_file = journal_file or None
         self.journal_error: Optional[str] = None

@@ -4,8 +4,11 @@ For each of its agents it follows ``<planner>/<agent>/next_action``, "executes" 
 (waits ``--delay`` seconds on a timer, never blocking the executor) and reports it on
 ``<planner>/solved_hyperarcs`` as ``{"name", "graph", "agent"}``. With ``--confirm-states``
 (the default) it also plays perception: every node ``<planner>/feasible`` offers is confirmed
-on ``<planner>/solved_nodes``. Beside the planner on the shipped graph, ``--agent robot``
-alone plays the table assembly to the end; add ``--agent human`` to simulate the human too.
+on ``<planner>/solved_nodes``. It follows ``<planner>/events`` for the answers to its own
+reports, matching them by their ``code``: a report the planner refused as ``overloaded`` is
+sent again after a short while; other refusals are logged. Beside the planner on the shipped
+graph, ``--agent robot`` alone plays the table assembly to the end; add ``--agent human`` to
+simulate the human too.
 
     example_executor --agent robot --agent human --delay 0.5 --exit-when-solved
 """
@@ -17,13 +20,23 @@ import sys
 from typing import Optional
 
 import rclpy
+import rclpy.logging
 from rclpy.node import Node
 from rclpy.timer import Timer
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
-from .interface import LATCHED_QOS, REPORT_QOS
-from .planner_node import spin_until_shutdown
+from ..core.outcomes import excerpt, RejectionCode
+from .interface import (DEFAULT_PLANNER, EVENTS, EVENTS_QOS, FEASIBLE, LATCHED_QOS,
+                        next_action_topic, planner_topic, REPORT_QOS, REPORT_TOPICS)
+from .process import EXIT_USAGE, init_ros, RosArgumentsError, spin_until_shutdown
+from .wire import EXCERPT_CHARACTERS
+
+#: Seconds before a report the planner refused as overloaded is sent again.
+RESEND_DELAY = 0.5
+#: Refusals that only mean someone else was quicker (the plan has moved on): not warnings.
+_OVERTAKEN = frozenset({RejectionCode.ALREADY_SOLVED, RejectionCode.NOT_OFFERED,
+                        RejectionCode.CONSUMED})
 
 
 def split_scoped_name(scoped: str) -> tuple[str, str]:
@@ -37,34 +50,42 @@ class ExampleExecutor(Node):
     """Executes the next actions the planner gives its agents, and confirms states.
 
     Subscriptions: ``<planner>/<agent>/next_action`` for each agent and, with confirm_states,
-    ``<planner>/feasible`` (both latched). Publishers: ``<planner>/solved_hyperarcs`` and
-    ``<planner>/solved_nodes`` (the planner node's report QoS).
+    ``<planner>/feasible`` (both latched); ``<planner>/events``. Publishers:
+    ``<planner>/solved_hyperarcs`` and ``<planner>/solved_nodes`` (the planner node's report
+    QoS).
     """
 
-    def __init__(self, agents: list[str], delay: float, planner: str = '/andor_planner',
+    def __init__(self, agents: list[str], delay: float, planner: str = DEFAULT_PLANNER,
                  confirm_states: bool = True, exit_when_solved: bool = False, **kwargs):
         super().__init__('example_executor', **kwargs)
         self.delay = delay
         self.exit_when_solved = exit_when_solved
         self.done = False
-        planner = planner.rstrip('/')
-        self._arcs_pub = self.create_publisher(String, f'{planner}/solved_hyperarcs',
-                                               REPORT_QOS)
-        self._nodes_pub = self.create_publisher(String, f'{planner}/solved_nodes', REPORT_QOS)
+        #: Reports refused as overloaded and sent again (a count, for the log and tests).
+        self.resent = 0
+        self._report_pubs = {kind: self.create_publisher(String, planner_topic(planner, topic),
+                                                         REPORT_QOS)
+                             for topic, kind in REPORT_TOPICS.items()}
         # Per agent: the action the planner wants now, and the one being executed.
         self._wanted: dict[str, str] = {}
         self._running: dict[str, tuple[str, Timer]] = {}
         for agent in agents:
             self.create_subscription(
-                String, f'{planner}/{agent}/next_action',
+                String, planner_topic(planner, next_action_topic(agent)),
                 lambda msg, agent=agent: self._on_next_action(agent, msg.data), LATCHED_QOS)
         # Nodes already confirmed and still offered: not confirmed twice while the planner
         # works through the report.
         self._confirmed: set[tuple[str, str]] = set()
         self._confirm_states = confirm_states
         if confirm_states or exit_when_solved:
-            self.create_subscription(String, f'{planner}/feasible', self._on_feasible,
-                                     LATCHED_QOS)
+            self.create_subscription(String, planner_topic(planner, FEASIBLE),
+                                     self._on_feasible, LATCHED_QOS)
+        # Reports sent and not answered yet (payload -> kind), and those to send again.
+        self._unanswered: dict[str, str] = {}
+        self._to_resend: set[str] = set()
+        self._resend_timer: Optional[Timer] = None
+        self.create_subscription(String, planner_topic(planner, EVENTS), self._on_event,
+                                 EVENTS_QOS)
         self.get_logger().info(f'executing for {", ".join(agents)} (delay {delay} s), '
                                f'planner {planner}; confirming states: {confirm_states}')
 
@@ -83,8 +104,7 @@ class ExampleExecutor(Node):
         self.destroy_timer(timer)
         if self._wanted.get(agent) == action:
             scope, name = split_scoped_name(action)
-            self._arcs_pub.publish(String(data=json.dumps(
-                {'name': name, 'graph': scope, 'agent': agent})))
+            self._send('hyperarc', report_payload(name, scope, agent))
             self.get_logger().info(f'{agent}: done {action}')
         else:
             # The plan moved on while we worked (someone else acted): drop it, as a real
@@ -111,8 +131,59 @@ class ExampleExecutor(Node):
         self._confirmed &= offered
         for graph, name in sorted(offered - self._confirmed):
             self._confirmed.add((graph, name))
-            self._nodes_pub.publish(String(data=json.dumps({'name': name, 'graph': graph})))
+            self._send('node', report_payload(name, graph))
             self.get_logger().info(f'perception: {graph}:{name} confirmed')
+
+    # ------------------------------------------------------------------------------------
+    # reports out, answers in
+    def _send(self, kind: str, payload: str) -> None:
+        self._unanswered[payload] = kind
+        self._report_pubs[kind].publish(String(data=payload))
+
+    def _on_event(self, msg: String) -> None:
+        """Match the planner's answer to one of our reports by its code."""
+        try:
+            event = json.loads(msg.data)
+        except ValueError:
+            return
+        if not isinstance(event, dict) or event.get('action') not in self._report_pubs:
+            return
+        if event.get('code') == RejectionCode.OVERLOADED:
+            # The planner read nothing of it; the event names it by the start of its text.
+            refused = [p for p in self._unanswered
+                       if excerpt(p, EXCERPT_CHARACTERS) == event.get('name')]
+            self._to_resend.update(refused)
+            if refused and self._resend_timer is None:
+                self._resend_timer = self.create_timer(RESEND_DELAY, self._resend)
+            return
+        agent = event.get('agent') if event['action'] == 'hyperarc' else None
+        payload = report_payload(event.get('name'), event.get('graph'), agent)
+        if self._unanswered.pop(payload, None) is None or event.get('accepted'):
+            return
+        code = event.get('code')
+        log = self.get_logger().info if code in _OVERTAKEN else self.get_logger().warning
+        log(f'{event["action"]} {event.get("graph")}:{event.get("name")} refused '
+            f'[{code}]: {event.get("reason")}')
+
+    def _resend(self) -> None:
+        self.destroy_timer(self._resend_timer)
+        self._resend_timer = None
+        for payload in sorted(self._to_resend):
+            kind = self._unanswered.get(payload)
+            if kind is not None:
+                self.resent += 1
+                self.get_logger().info(f'the planner was overloaded; sending again: {payload}')
+                self._send(kind, payload)
+        self._to_resend.clear()
+
+
+def report_payload(name: str, scope: str, agent: Optional[str] = None) -> str:
+    """A report as the executor sends it: one JSON object naming the item's scope (and who
+    did it), compact, so that its start names it in the planner's overload refusal."""
+    report = {'name': name, 'graph': scope}
+    if agent is not None:
+        report['agent'] = agent
+    return json.dumps(report, separators=(',', ':'))
 
 
 def parse_arguments(argv: list[str]) -> argparse.Namespace:
@@ -123,8 +194,8 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
                         help='agent to execute for (repeat for several); default: robot')
     parser.add_argument('--delay', type=float, default=0.5, metavar='SECONDS',
                         help='how long executing one hyper-arc takes (default 0.5)')
-    parser.add_argument('--planner', default='/andor_planner', metavar='NAMESPACE',
-                        help='the planner node\'s name (default /andor_planner)')
+    parser.add_argument('--planner', default=DEFAULT_PLANNER, metavar='NAMESPACE',
+                        help=f'the planner node\'s name (default {DEFAULT_PLANNER})')
     parser.add_argument('--confirm-states', action=argparse.BooleanOptionalAction,
                         default=True, help='also confirm every offered node, like a '
                         'perception node (default on)')
@@ -142,7 +213,11 @@ def main(argv: Optional[list[str]] = None) -> int:
     SIGINT/SIGTERM."""
     argv = sys.argv if argv is None else argv
     args = parse_arguments(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    try:
+        init_ros(argv)
+    except RosArgumentsError as err:
+        rclpy.logging.get_logger('example_executor').fatal(f'not started: {err}')
+        return EXIT_USAGE
     node = ExampleExecutor(args.agent, args.delay, args.planner, args.confirm_states,
                            args.exit_when_solved)
 

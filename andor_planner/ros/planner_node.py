@@ -1,246 +1,77 @@
 """The ROS 2 face of the planner: topics and services in, core calls, JSON documents out.
 
-This module only translates. Every report goes to `Session.submit`, every payload comes from
-`andor_planner.documents`; nothing here knows how the planner decides.
+This module only wires things together. Every report goes to `Session.submit`, every payload
+comes from `andor_planner.core.documents`; names and QoS are `interface`'s, the parameters
+`parameters`', the wire format `wire`'s, the publication rate `coalescer`'s, the health
+`diagnostics`' and the process's start and end `process`'.
 
 Run it as ``ros2 run andor_planner planner_node``, ``planner_node`` (console script) or
-``python -m andor_planner.planner_node``; see ``docs/ros_interface.md``.
+``python -m andor_planner.ros.planner_node``; see ``docs/ros_interface.md``.
 """
 from __future__ import annotations
 
 import collections
 import contextlib
-from dataclasses import dataclass
-import os
-import signal
-import struct
 import sys
 import threading
 import time
 import traceback
-from typing import Callable, Iterator, Optional
+from typing import Iterator, Optional
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 import rclpy.logging
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.serialization import deserialize_message
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
-from ..core.agents import AgentConfig, AgentsFileError, agent_config_from_dict, load_agents_file
+from ..core.agents import AgentConfig
 from ..core.documents import (assignments_document, dumps, event_document, feasible_document,
                               plan_document, scoped_name)
 from ..core.dot import to_dot
-from ..core.graph import check_graph, TaskGraph
-from ..core.planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Outcome
+from ..core.outcomes import Outcome, Rejection, RejectionCode
+from ..core.planner import LOWER_LEAVES_MODES
 from ..core.problems import ReportFormatError
-from ..core.reports import MAX_REPORT_BYTES
 from ..core.session import Session
-from .interface import (EVENTS_QOS, LATCHED_QOS, NODE_NAME, REPORT_QOS,
-                        REPORT_QUEUE_DEPTH)
-from .share import find_share_directory, ShareNotFoundError
+from .coalescer import Coalescer
+from .diagnostics import planner_status, ReportCounts
+from .interface import (ASSIGNMENTS, DIAGNOSTICS, DIAGNOSTICS_QOS, EVENTS, EVENTS_QOS,
+                        FEASIBLE, GET_PLAN, GRAPH_DOT, LATCHED_QOS, next_action_topic,
+                        NODE_NAME, private, REPORT_QOS, REPORT_QUEUE_DEPTH, REPORT_TOPICS,
+                        RESET, UNDO)
+from .parameters import (load_agent_config, load_task_graph, LoadedGraph, PARAMETERS,
+                         PlannerConfigError)
+from .process import (EXIT_USAGE, ignore_late_interrupts, init_ros, RosArgumentsError,
+                      spin_until_shutdown)
+from .wire import message_excerpt, report_payload
 
 #: Rejections logged one by one in a second; beyond this they are counted (all are on
 #: ~/events), so a flood of junk cannot turn into a flood of log lines.
 REJECTIONS_LOGGED_PER_SECOND = 20
+#: Offered items the start-up log names; a big graph offers thousands at once.
+OFFERED_LOGGED = 10
 #: Seconds a thread holds the interpreter before another may run (Python's default: 0.005).
 GIL_SWITCH_INTERVAL = 0.001
 #: Reports the worker applies in one go (one journal fsync, one state publication): bounds
 #: the delay a batch adds to the answer of its first report.
 MAX_BATCH = 100
-
-DEFAULT_HUMAN_SUFFIX = '_human'
-DEFAULT_HUMAN_AGENT = 'human'
-DEFAULT_ROBOT_AGENT = 'robot'
-
-
-class PlannerConfigError(Exception):
-    """The node's parameters or files cannot be used; `lines` says why, one problem each."""
-
-    def __init__(self, lines: list[str]):
-        self.lines = list(lines)
-        super().__init__('\n'.join(self.lines))
-
-
-@dataclass(frozen=True, slots=True)
-class LoadedGraph:
-    """A graph file that loaded without errors, and how its path was found."""
-
-    graph: TaskGraph
-    path: str
-    origin: str
-
-
-def load_task_graph(graph_file: str) -> LoadedGraph:
-    """Load ``graph_file`` ('' = the shipped example) or raise PlannerConfigError listing
-    every problem as ``file:line:column: error: message``."""
-    if graph_file:
-        path, origin = os.path.expanduser(graph_file), 'graph_file parameter'
-    else:
-        try:
-            share = find_share_directory()
-        except ShareNotFoundError as err:
-            raise PlannerConfigError([str(err)]) from None
-        path, origin = share.default_graph, f'the shipped default, found via {share.found_by}'
-    graph, problems = check_graph(path)
-    if graph is None:
-        errors = [str(p) for p in problems if p.is_error]
-        raise PlannerConfigError(errors or [f'{path}: error: the graph could not be loaded'])
-    return LoadedGraph(graph, path, origin)
-
-
-def load_agent_config(agents_file: str, human_suffix: str, human_agent: str,
-                      robot_agent: str) -> AgentConfig:
-    """The agents of the run. A parameter left at its default defers to the agents file; one
-    set to anything else overrides it."""
-    overrides = {
-        'human_suffix': None if human_suffix == DEFAULT_HUMAN_SUFFIX else human_suffix,
-        'human': None if human_agent == DEFAULT_HUMAN_AGENT else human_agent,
-        'default': None if robot_agent == DEFAULT_ROBOT_AGENT else robot_agent,
-    }
-    try:
-        if agents_file:
-            return load_agents_file(os.path.expanduser(agents_file), **overrides)
-        return agent_config_from_dict({}, 'parameters', human_suffix=human_suffix,
-                                      human=human_agent, default=robot_agent)
-    except AgentsFileError as err:
-        raise PlannerConfigError([str(err)]) from None
-
-
-def _descriptor(description: str, *, read_only: bool = False,
-                float_range: Optional[tuple[float, float]] = None) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if float_range is not None:
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float_range[0], to_value=float_range[1], step=0.0)]
-    return descriptor
-
-
-#: name -> (default, descriptor). Semantics-changing options are read-only: changing them
-#: would have to throw the run's progress (and its journal) away; restart the node instead.
-PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
-    'graph_file': ('', _descriptor(
-        'Top-level AND/OR graph file. Empty: the shipped two-leg table assembly. Setting it at '
-        'run time loads and checks the new graph first, then starts over on it; a graph with '
-        'errors is refused with the problems and the old graph stays.')),
-    'agents_file': ('', _descriptor(
-        'YAML file assigning hyper-arcs to agents (keys agents, default, human, human_suffix, '
-        'assign). Empty: the human_suffix convention.', read_only=True)),
-    'human_suffix': (DEFAULT_HUMAN_SUFFIX, _descriptor(
-        'Hyper-arcs whose name ends in this are the human agent\'s. Left at the default, an '
-        'agents file may set it.', read_only=True)),
-    'human_agent': (DEFAULT_HUMAN_AGENT, _descriptor(
-        'Name of the human agent (a topic name token). Left at the default, an agents file '
-        'may set it.', read_only=True)),
-    'robot_agent': (DEFAULT_ROBOT_AGENT, _descriptor(
-        'Name of the agent of every hyper-arc nothing else assigns (a topic name token). Left '
-        'at the default, an agents file may set it.', read_only=True)),
-    'auto_solve_parents': (False, _descriptor(
-        'Solve the parent of a solved hyper-arc at once, instead of waiting for perception '
-        'to confirm it on solved_nodes.', read_only=True)),
-    'lower_leaves': ('auto', _descriptor(
-        'Leaves of a lower graph when it becomes active. One of: auto (solved at once: they '
-        'stand for the upper arc\'s children), report (the reference\'s behaviour: the client '
-        'reports them again).', read_only=True)),
-    'journal_file': ('', _descriptor(
-        'Append-only journal of accepted reports, replayed at start-up so a restarted node '
-        'resumes. Empty: no journal.', read_only=True)),
-    'publish_dot': (True, _descriptor(
-        'Publish the Graphviz DOT of the current state on ~/graph_dot.')),
-    'publish_period': (0.005, _descriptor(
-        'Least seconds between two publications of the latched state (~/feasible, '
-        '~/assignments, ~/<agent>/next_action). A change is published at once when the last '
-        'publication is older than this, else at the end of the period, so bursts of reports '
-        'cost one publication and the latest state always goes out. 0: after every change.',
-        float_range=(0.0, 1.0))),
-    'dot_period': (0.5, _descriptor(
-        'The same for ~/graph_dot, which is large and slow to build.',
-        float_range=(0.0, 60.0))),
-    'diagnostics_period': (1.0, _descriptor(
-        'Seconds between two messages on /diagnostics.', float_range=(0.1, 60.0))),
-}
-
-
-class Coalescer:
-    """Publishes the latest state at most once per `period` seconds.
-
-    `changed()` publishes at once when the last publication is at least a period old (a
-    lone report is answered without delay); otherwise the change is pending and goes out,
-    as whatever the state is by then, when the period since the last publication ends
-    (`publish_if_due`, called by the report worker, which also sleeps until then). Time is
-    the steady clock: a simulated clock that stands still must not hold the state back.
-    """
-
-    def __init__(self, period: float, publish: Callable[[], None]):
-        self.period = period
-        self._publish = publish
-        self._last = -float('inf')
-        self.pending = False
-
-    def changed(self) -> None:
-        if not self.pending:
-            if time.monotonic() - self._last >= self.period:
-                self.flush()
-            else:
-                self.pending = True
-
-    def due_in(self) -> Optional[float]:
-        """Seconds until the pending change is due (<= 0: now), None when none is."""
-        return self._last + self.period - time.monotonic() if self.pending else None
-
-    def publish_if_due(self) -> None:
-        due = self.due_in()
-        if due is not None and due <= 0:
-            self.flush()
-
-    def flush(self) -> None:
-        self.pending = False
-        self._last = time.monotonic()
-        self._publish()
-
-
-#: Encapsulation identifiers of plain CDR (XCDR1 and XCDR2, big and little endian): a
-#: serialized std_msgs/String is then the identifier, two option bytes, a uint32 length
-#: that counts the terminating NUL, and the bytes.
-_PLAIN_CDR = {b'\x00\x00': '>', b'\x00\x01': '<', b'\x00\x06': '>', b'\x00\x07': '<'}
-#: Serialization overhead of a std_msgs/String: header, length and terminating NUL.
-_STRING_OVERHEAD = 9
-
-
-def report_payload(serialized: bytes) -> bytes:
-    """The bytes a serialized std_msgs/String carries, unread: the size limit applies before
-    anything is decoded, and invalid UTF-8 stays visible to the report parser (rclpy would
-    replace it). Raises ReportFormatError for an oversized or broken message."""
-    if len(serialized) > MAX_REPORT_BYTES + _STRING_OVERHEAD:
-        raise ReportFormatError(f'report of {len(serialized) - _STRING_OVERHEAD} bytes is '
-                                f'above the limit of {MAX_REPORT_BYTES} bytes')
-    endian = _PLAIN_CDR.get(bytes(serialized[:2]))
-    if endian is None:
-        # Another encapsulation: let rclpy decode it (it replaces invalid UTF-8).
-        try:
-            return deserialize_message(serialized, String).data.encode('utf-8')
-        except Exception:  # noqa: B902 - whatever the decoder raises, it is junk
-            raise ReportFormatError('cannot decode the message: not a serialized '
-                                    'std_msgs/String') from None
-    if len(serialized) < 8:
-        raise ReportFormatError('truncated message')
-    (length,) = struct.unpack(endian + 'I', serialized[4:8])
-    data = serialized[8:8 + length]
-    if length < 1 or len(data) != length or data[-1:] != b'\x00':
-        raise ReportFormatError('truncated message')
-    return bytes(data[:-1])
+#: The `source` of the events the node sends of its own accord.
+JOURNAL_SOURCE = 'journal'
+GRAPH_SWITCH_SOURCE = 'graph_file'
+#: The `action` of the event that says the graph was switched.
+GRAPH_SWITCHED = 'graph_switched'
+#: Report actions (the others are undo, reset and the node's own events).
+_REPORT_ACTIONS = frozenset(REPORT_TOPICS.values())
 
 
 class PlannerNode(Node):
     """The AND/OR graph task planner as a ROS 2 node (named ``andor_planner``).
 
-    Parameters (see `PARAMETERS` for the descriptions):
+    Parameters (see `parameters.PARAMETERS` for the descriptions):
         graph_file (string, '' = shipped example; settable at run time), agents_file,
         human_suffix, human_agent, robot_agent, auto_solve_parents, lower_leaves ('auto' or
         'report'), journal_file (all read-only), publish_dot (bool), publish_period (double,
@@ -256,31 +87,37 @@ class PlannerNode(Node):
         1), published when the planner's state changed, at most every publish_period
         (dot_period) seconds, always the latest state.
         ~/events (std_msgs/String JSON, reliable, volatile, depth EVENTS_QUEUE_DEPTH): every
-        report, undo and reset, accepted or rejected, with the reason; an accepted one only
-        once it is in the journal.
+        report, undo and reset, accepted or rejected with a code and the reason (an
+        accepted one only once it is in the journal); a graph switch; a journal that can no
+        longer be written.
         /diagnostics (diagnostic_msgs/DiagnosticArray), every diagnostics_period seconds.
 
     Services (std_srvs/Trigger, JSON in ``message``):
         ~/get_plan (plan document), ~/undo, ~/reset (event document).
     """
 
-    def __init__(self, **kwargs):
+    def __init__(self, *, report_queue_limit: int = REPORT_QUEUE_DEPTH, **kwargs):
         """Declare parameters, load the graph and create the endpoints.
 
         Raises PlannerConfigError (and leaves nothing behind) when a parameter or file
-        cannot be used. Keyword arguments go to `rclpy.node.Node` (context,
-        parameter_overrides, ...).
+        cannot be used. `report_queue_limit`: reports that may wait for the worker before
+        more are refused as overloaded. Other keyword arguments go to `rclpy.node.Node`
+        (context, parameter_overrides, ...).
         """
         super().__init__(NODE_NAME, **kwargs)
         # Guards the session: callbacks of a multi-threaded executor and direct
         # set_parameters() calls from other threads must see one report at a time.
         self._lock = threading.Lock()
-        self._rejected_count = 0
+        # Guards what answering counts and logs. Separate from the session's lock, so the
+        # executor refuses a report under overload without waiting for the worker's batch.
+        self._answer_lock = threading.Lock()
+        self._counts = ReportCounts()
         self._published_revision: Optional[int] = None
         self._dot_revision: Optional[int] = None
         self._journal_error_told: Optional[str] = None
         self._rejections_second = 0
         self._rejections_in_second = 0
+        self._queue_limit = report_queue_limit
         try:
             self._agents, self._loaded = self._configure()
             self._session = self._open_session(self._loaded)
@@ -336,7 +173,7 @@ class PlannerNode(Node):
     def _param(self, name: str):
         return self.get_parameter(name).value
 
-    def _open_session(self, loaded: LoadedGraph) -> Session:
+    def _open_session(self, loaded: LoadedGraph, first_revision: int = 1) -> Session:
         for warning in loaded.graph.warnings:
             self.get_logger().warning(str(warning))
         for key in self._agents.unknown_assignments(loaded.graph):
@@ -345,38 +182,41 @@ class PlannerNode(Node):
                           auto_solve_parents=self._param('auto_solve_parents'),
                           lower_leaves=self._param('lower_leaves'),
                           journal_file=self._param('journal_file') or None,
-                          log=self.get_logger().warning)
+                          log=self.get_logger().warning, first_revision=first_revision)
         if session.replayed:
             self.get_logger().info(f'resumed from the journal: {session.replayed} entries '
                                    'replayed')
+        # What the progress log compares with: a resumed run that is solved already is
+        # said so by the start-up log, not again as news.
+        self._was_solved = session.planner.solved
+        self._was_dead_end = session.planner.dead_end
         return session
 
     def _latched_publisher(self, topic: str) -> Publisher:
-        return self.create_publisher(String, topic, LATCHED_QOS)
+        return self.create_publisher(String, private(topic), LATCHED_QOS)
 
     def _create_endpoints(self) -> None:
-        self._feasible_pub = self._latched_publisher('~/feasible')
-        self._assignments_pub = self._latched_publisher('~/assignments')
-        self._dot_pub = self._latched_publisher('~/graph_dot')
-        self._next_action_pubs = {agent: self._latched_publisher(f'~/{agent}/next_action')
+        self._feasible_pub = self._latched_publisher(FEASIBLE)
+        self._assignments_pub = self._latched_publisher(ASSIGNMENTS)
+        self._dot_pub = self._latched_publisher(GRAPH_DOT)
+        self._next_action_pubs = {agent: self._latched_publisher(next_action_topic(agent))
                                   for agent in self._agents.agents}
         self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
-        self._events_pub = self.create_publisher(String, '~/events', EVENTS_QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._events_pub = self.create_publisher(String, private(EVENTS), EVENTS_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, private(DIAGNOSTICS),
+                                                      DIAGNOSTICS_QOS)
         self._state_out = Coalescer(self._param('publish_period'), self._publish_latched)
         self._dot_out = Coalescer(self._param('dot_period'), self._publish_dot)
-        # raw=True: the callback gets the serialized message, so an oversized one is
-        # refused before it is decoded at all.
-        self.create_subscription(String, '~/solved_nodes',
-                                 lambda raw: self._on_report(NODE, 'solved_nodes', raw),
-                                 REPORT_QOS, raw=True)
-        self.create_subscription(String, '~/solved_hyperarcs',
-                                 lambda raw: self._on_report(HYPERARC, 'solved_hyperarcs',
-                                                             raw),
-                                 REPORT_QOS, raw=True)
-        self.create_service(Trigger, '~/get_plan', self._on_get_plan)
-        self.create_service(Trigger, '~/undo', self._on_undo)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        for topic, kind in REPORT_TOPICS.items():
+            # raw=True: the callback gets the serialized message, so an oversized one is
+            # refused before it is decoded at all.
+            self.create_subscription(
+                String, private(topic),
+                lambda raw, kind=kind, topic=topic: self._on_report(kind, topic, raw),
+                REPORT_QOS, raw=True)
+        self.create_service(Trigger, private(GET_PLAN), self._on_get_plan)
+        self.create_service(Trigger, private(UNDO), self._on_undo)
+        self.create_service(Trigger, private(RESET), self._on_reset)
         self._diagnostics_timer = self.create_timer(self._param('diagnostics_period'),
                                                     self._publish_diagnostics)
 
@@ -388,8 +228,11 @@ class PlannerNode(Node):
                  f'{len(g.nodes)} nodes, {len(g.arcs)} hyper-arcs, depth {g.depth}; agents '
                  + ', '.join(self._agents.agents))
         planner = self._session.planner
+        feasible = list(planner.feasible())
         offered = ', '.join(f'{item.kind} {scoped_name(item)} (cost {cost})'
-                            for item, cost in planner.feasible()) or 'nothing'
+                            for item, cost in feasible[:OFFERED_LOGGED]) or 'nothing'
+        if len(feasible) > OFFERED_LOGGED:
+            offered += f' and {len(feasible) - OFFERED_LOGGED} more'
         state = 'solved' if planner.solved else (
             f'dead end: {planner.dead_end_reason()}' if planner.dead_end
             else f'remaining cost {planner.remaining_cost}')
@@ -401,6 +244,7 @@ class PlannerNode(Node):
         """Republish the latched state if the planner changed since it was last published:
         at once with `force` (everything) or `now`, else through the coalescers. Called
         under the lock, after the journal has the change."""
+        self._log_progress()
         if force:
             self._published_revision = self._dot_revision = None
             self._next_action = dict.fromkeys(self._next_action)
@@ -415,6 +259,18 @@ class PlannerNode(Node):
             if self._state_out.pending or self._dot_out.pending:
                 with self._queue_changed:     # the worker sleeps until they are due
                     self._queue_changed.notify()
+
+    def _log_progress(self) -> None:
+        """Say when the task becomes solved, or a dead end (once each time it becomes so,
+        however many reports or publications follow)."""
+        planner = self._session.planner
+        solved, dead_end = planner.solved, planner.dead_end
+        if solved and not self._was_solved:
+            self.get_logger().info(f'task solved: {planner.graph.top.scope}, '
+                                   f'{planner.accepted_count} report(s) accepted')
+        if dead_end and not self._was_dead_end:
+            self.get_logger().warning(f'dead end: {planner.dead_end_reason()}')
+        self._was_solved, self._was_dead_end = solved, dead_end
 
     def _publish_latched(self) -> None:
         planner = self._session.planner
@@ -442,16 +298,18 @@ class PlannerNode(Node):
     def _publish_events(self, outcomes: list[Outcome], source: str,
                         revision: Optional[int] = None) -> None:
         """One event per outcome of a message; `revision`: the planner's once the message
-        was handled (default: now)."""
+        was handled (default: now). Needs no session lock."""
         if revision is None:
             revision = self._session.planner.revision
-        for outcome in outcomes:
-            if not outcome.accepted:
-                self._rejected_count += 1
-                self._log_rejection(source, outcome)
-            self._events_pub.publish(
-                String(data=dumps(event_document(outcome, revision, source))))
-        self._tell_journal_error()
+        with self._answer_lock:
+            for outcome in outcomes:
+                if not outcome.accepted:
+                    self._counts.rejected += 1
+                    self._log_rejection(source, outcome)
+                elif outcome.action in _REPORT_ACTIONS:
+                    self._counts.accepted += 1
+                self._events_pub.publish(
+                    String(data=dumps(event_document(outcome, revision, source))))
 
     def _log_rejection(self, source: str, outcome: Outcome) -> None:
         second = int(time.monotonic())
@@ -463,11 +321,19 @@ class PlannerNode(Node):
             self._rejections_second, self._rejections_in_second = second, 0
         self._rejections_in_second += 1
         if self._rejections_in_second <= REJECTIONS_LOGGED_PER_SECOND:
-            self.get_logger().info(f'{source}: rejected {outcome.name!r}: {outcome.reason}')
+            code = f' [{outcome.code}]' if outcome.code else ''
+            self.get_logger().info(f'{source}: rejected {outcome.name!r}{code}: '
+                                   f'{outcome.reason}')
+
+    def _announce(self, outcome: Outcome, source: str) -> None:
+        """An event the node sends of its own accord (a graph switch, a journal that
+        failed): on ~/events like the answers, but no report is counted."""
+        self._events_pub.publish(String(data=dumps(event_document(
+            outcome, self._session.planner.revision, source))))
 
     def _tell_journal_error(self) -> None:
         """Say once, on the log and on ~/events, that the journal cannot be written: from
-        now on every report is refused."""
+        now on every report is refused. Called under the lock."""
         error = self._session.journal_error
         if error is None or error == self._journal_error_told:
             return
@@ -475,43 +341,16 @@ class PlannerNode(Node):
         reason = (f'the journal cannot be written ({error}); every report, undo and reset '
                   'is refused until the node is restarted with a journal it can write')
         self.get_logger().error(reason)
-        self._events_pub.publish(String(data=dumps(event_document(
-            Outcome(False, 'journal', self._session.journal_file or '', None, reason),
-            self._session.planner.revision, 'journal'))))
+        self._announce(Outcome.rejected(
+            'journal', self._session.journal_file or '', None,
+            Rejection(RejectionCode.JOURNAL_ERROR, reason)), JOURNAL_SOURCE)
 
     def diagnostic_status(self) -> DiagnosticStatus:
         """The planner's health as one diagnostic status."""
-        session = self._session
-        planner = session.planner
-        if session.journal_error:
-            level = DiagnosticStatus.ERROR
-            message = f'journal cannot be written: {session.journal_error}'
-        elif planner.dead_end:
-            level, message = DiagnosticStatus.WARN, f'dead end: {planner.dead_end_reason()}'
-        elif planner.solved:
-            level, message = DiagnosticStatus.OK, 'solved'
-        else:
-            level = DiagnosticStatus.OK
-            message = f'running: {planner.accepted_count} report(s) accepted'
-        values = {
-            'graph_loaded': 'true',
-            'graph_file': self._loaded.path,
-            'graph': planner.graph.top.scope,
-            'revision': planner.revision,
-            'solved': planner.solved,
-            'dead_end': planner.dead_end,
-            'dead_end_reason': planner.dead_end_reason() or '',
-            'remaining_cost': planner.remaining_cost,
-            'accepted_reports': planner.accepted_count,
-            'rejected_reports': self._rejected_count,
-            'journal_file': session.journal_file or '',
-            'journal_error': session.journal_error or '',
-            'queued_reports': len(self._queue),
-        }
-        return DiagnosticStatus(
-            level=level, name=f'{self.get_name()}: task planner',
-            hardware_id=planner.graph.top.scope, message=message,
-            values=[KeyValue(key=k, value=_diagnostic_value(v)) for k, v in values.items()])
+        with self._answer_lock:
+            counts = ReportCounts(self._counts.accepted, self._counts.rejected)
+        return planner_status(self.get_name(), self._session, self._loaded.path, counts,
+                              len(self._queue))
 
     def _publish_diagnostics(self) -> None:
         with self._guarded('diagnostics'), self._lock:
@@ -531,17 +370,19 @@ class PlannerNode(Node):
                                     + traceback.format_exc())
 
     def _on_report(self, kind: str, source: str, serialized: bytes) -> None:
-        """Executor callback: hand the report to the worker; never waits for anything."""
+        """Executor callback: hand the report to the worker; never waits for the worker
+        (not even when refusing: answering needs no session lock)."""
         with self._queue_changed:
-            if len(self._queue) < REPORT_QUEUE_DEPTH:
+            if len(self._queue) < self._queue_limit:
                 self._queue.append((kind, source, serialized))
                 self._queue_changed.notify()
                 return
         # Refused explicitly rather than dropped: the client learns it must send it again.
-        outcome = Outcome(False, kind, _excerpt(serialized), None, 'refused: the planner is '
-                          f'overloaded ({REPORT_QUEUE_DEPTH} reports waiting); nothing was '
-                          'applied, send it again later')
-        with self._guarded(f'a report on {source}'), self._lock:
+        outcome = Outcome.rejected(kind, message_excerpt(serialized), None, Rejection(
+            RejectionCode.OVERLOADED, f'refused: the planner is overloaded '
+            f'({self._queue_limit} reports waiting); nothing was applied, send it again '
+            'later'))
+        with self._guarded(f'a report on {source}'):
             self._publish_events([outcome], source)
 
     def _work(self) -> None:
@@ -582,8 +423,9 @@ class PlannerNode(Node):
             try:
                 readable.append((i, kind, report_payload(serialized)))
             except ReportFormatError as err:
-                results[i] = [Outcome(False, kind, _excerpt(serialized), None,
-                                      f'malformed report: {err}')]
+                results[i] = [Outcome.rejected(kind, message_excerpt(serialized), None,
+                                               Rejection(RejectionCode.MALFORMED,
+                                                         f'malformed report: {err}'))]
         try:
             applied = self._session.submit_all([(kind, data) for _, kind, data in readable])
             for (i, _, _), outcomes in zip(readable, applied):
@@ -593,28 +435,31 @@ class PlannerNode(Node):
                                     + traceback.format_exc())
         self._publish_state()
         for (kind, source, serialized), outcomes in zip(batch, results):
-            outcomes = outcomes or [Outcome(False, kind, _excerpt(serialized), None,
-                                            'internal error in the planner node; see its log')]
+            outcomes = outcomes or [Outcome.rejected(
+                kind, message_excerpt(serialized), None, Rejection(
+                    RejectionCode.INTERNAL_ERROR,
+                    'internal error in the planner node; see its log'))]
             # Each event carries the revision its own message led to, as if the batch had
             # been handled one message at a time (an accepted report is one revision).
             revision += sum(outcome.accepted for outcome in outcomes)
             self._publish_events(outcomes, source, revision)
+        self._tell_journal_error()
 
     def _on_get_plan(self, request: Trigger.Request,
                      response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = False, 'internal error; see the node log'
-        with self._guarded('get_plan'), self._lock:
+        with self._guarded(GET_PLAN), self._lock:
             response.message = dumps(plan_document(self._session.planner))
             response.success = True
         return response
 
     def _on_undo(self, request: Trigger.Request,
                  response: Trigger.Response) -> Trigger.Response:
-        return self._change_service('undo', response)
+        return self._change_service(UNDO, response)
 
     def _on_reset(self, request: Trigger.Request,
                   response: Trigger.Response) -> Trigger.Response:
-        return self._change_service('reset', response)
+        return self._change_service(RESET, response)
 
     def _change_service(self, name: str, response: Trigger.Response) -> Trigger.Response:
         """Undo or reset: the session's method of that name, under the lock (the session
@@ -624,6 +469,7 @@ class PlannerNode(Node):
             outcome = getattr(self._session, name)()
             self._publish_state(now=True)
             self._publish_events([outcome], name)
+            self._tell_journal_error()
             response.success = outcome.accepted
             response.message = dumps(event_document(outcome, self._session.planner.revision,
                                                     name))
@@ -671,14 +517,20 @@ class PlannerNode(Node):
         self._staged = None
 
     def _switch_graph(self, loaded: LoadedGraph) -> None:
-        # The old session lets go of the journal first, so the new one can judge it. The
-        # new planner counts revisions from the start: publish whatever its number.
-        self._session.close()
-        self._session = self._open_session(loaded)
+        """Start over on another graph (under the lock). The old session lets go of the
+        journal first, so the new one can judge it; the new planner counts revisions on
+        from the old one's, so a client ordering documents by revision never goes back."""
+        old = self._session
+        old.close()
+        self._session = self._open_session(loaded, first_revision=old.planner.revision + 1)
         self._loaded = loaded
-        self.get_logger().info('switched graph')
+        top = loaded.graph.top.scope
+        self.get_logger().info(f'switched graph: now {top} ({loaded.path})')
         self._log_start()
         self._publish_state(force=True)
+        self._announce(Outcome(True, GRAPH_SWITCHED, loaded.path, top,
+                               f'switched to graph {top} from {loaded.path}; starting '
+                               'over on it'), GRAPH_SWITCH_SOURCE)
         self._tell_journal_error()
 
     def destroy_node(self) -> None:
@@ -697,40 +549,22 @@ class PlannerNode(Node):
         super().destroy_node()
 
 
-def _excerpt(serialized: bytes) -> str:
-    """The start of a message's text, to name a report that could not be read."""
-    text = bytes(serialized[8:8 + 61]).rstrip(b'\x00').decode('utf-8', 'replace').strip()
-    return text if len(text) <= 60 else text[:57] + '...'
-
-
-def _diagnostic_value(value: object) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    return '' if value is None else str(value)
-
-
-def ignore_late_interrupts() -> None:
-    """Call once the spin has ended: the KeyboardInterrupt of the same SIGINT is dropped.
-
-    rclpy's signal handler shuts the context down, which ends the spin, and chains to
-    Python's, which raises KeyboardInterrupt at some later bytecode: in the clean-up, or
-    after it, and the process would die of SIGINT instead of exiting 0. Python drops a
-    pending signal whose handler has become SIG_IGN.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def main(args: Optional[list[str]] = None) -> int:
-    """Run the planner node until SIGINT/SIGTERM; exit 1 on a configuration error."""
+    """Run the planner node until SIGINT/SIGTERM; exit 1 on a configuration error, 2 when
+    the ROS arguments cannot be used (a missing or broken params file, say)."""
     # Two threads share the interpreter here (the executor takes reports, the worker
     # applies them), and a hand-over between them waits up to the switch interval: 5 ms by
     # default, which under load was most of a report's latency.
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
-    rclpy.init(args=args)
+    logger = rclpy.logging.get_logger(NODE_NAME)
+    try:
+        init_ros(sys.argv if args is None else args)
+    except RosArgumentsError as err:
+        logger.fatal(f'not started: {err}')
+        return EXIT_USAGE
     try:
         node = PlannerNode()
     except PlannerConfigError as err:
-        logger = rclpy.logging.get_logger(NODE_NAME)
         for line in err.lines:
             logger.error(line)
         logger.fatal('not started: fix the problems above')
@@ -744,29 +578,6 @@ def main(args: Optional[list[str]] = None) -> int:
         rclpy.try_shutdown()
         return 0
     return spin_until_shutdown(node, lambda: rclpy.spin(node))
-
-
-def spin_until_shutdown(node: Node, spin: Callable[[], None]) -> int:
-    """Run `spin` until it returns or SIGINT/SIGTERM ends it, then clean up; return 0.
-
-    The one shutdown path of every node in the package: a signal is an ordinary end, not
-    an error, and must leave no traceback and exit code 0.
-    """
-    try:
-        spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # noqa: B902
-        # A signal shuts the context down from another thread; the executor, caught
-        # between its check of the context and building its wait set, raises an RCLError
-        # ("the given context is not valid"). That is the shutdown, not a failure.
-        if rclpy.ok():
-            raise
-    finally:
-        ignore_late_interrupts()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
 
 
 if __name__ == '__main__':

@@ -24,17 +24,45 @@ from std_srvs.srv import Trigger
 
 from andor_planner.core.documents import (assignments_document, dumps, event_document,
                                           feasible_document, plan_document, scoped_name)
-from andor_planner.core.planner import HYPERARC, NODE
-from andor_planner.ros.interface import LATCHED_QOS, REPORT_QOS
-from andor_planner.ros.planner_node import PlannerNode
+from andor_planner.core.graph import load_graph
+from andor_planner.core.planner import NODE, Planner
 from andor_planner.core.session import Session
+from andor_planner.ros.interface import (ASSIGNMENTS, DEFAULT_PLANNER, DIAGNOSTICS, EVENTS,
+                                         FEASIBLE, GET_PLAN, GRAPH_DOT, LATCHED_QOS,
+                                         next_action_topic, planner_topic, REPORT_QOS,
+                                         REPORT_TOPICS, RESET, UNDO)
+from andor_planner.ros.planner_node import PlannerNode
+from andor_planner.ros.share import default_graph_path
 
 #: Generous: discovery has been seen to take 2.5 s between processes on a loaded machine.
 TIMEOUT = 20.0
-PLANNER = '/andor_planner'
+PLANNER = DEFAULT_PLANNER
+#: The topic each report kind is sent on (the `source` of its events).
+SOURCE = {kind: topic for topic, kind in REPORT_TOPICS.items()}
+
+
+def _core_gives_codes() -> bool:
+    outcome = Planner(load_graph(default_graph_path())).report(NODE, 'no_such_node')
+    return outcome.code is not None
+
+
+#: Whether the planning core gives rejections their codes (the lead's half of issue 7). The
+#: node's own codes (overloaded, malformed message, internal_error, journal_error) are
+#: tested whatever this says; the core's are checked once it gives them.
+CORE_GIVES_CODES = _core_gives_codes()
+
+
+def assert_code(event: dict, code: str) -> None:
+    """The event carries `code`, where the core produced the rejection: while the core
+    gives no codes yet, its events must carry null (what the core said), never a made-up
+    one."""
+    if CORE_GIVES_CODES:
+        assert event['code'] == code, event
+    else:
+        assert event['code'] is None, event
+
+
 _domains = itertools.count()
-
-
 _namespaces = itertools.count()
 #: The folder holding the package under test (for PYTHONPATH of a child process).
 SOURCE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(
@@ -94,25 +122,25 @@ class Probe(Node):
         self.dot: Optional[str] = None
         self.diagnostics: Optional[DiagnosticArray] = None
         history = LATCHED_QOS
-        self.create_subscription(String, f'{planner}/feasible', self._on_feasible, history)
-        self.create_subscription(String, f'{planner}/assignments',
+
+        def topic(name: str) -> str:
+            return planner_topic(planner, name)
+        self.create_subscription(String, topic(FEASIBLE), self._on_feasible, history)
+        self.create_subscription(String, topic(ASSIGNMENTS),
                                  self._recorder('assignments', json.loads), history)
-        self.create_subscription(String, f'{planner}/graph_dot',
-                                 self._recorder('dot', str), history)
-        self.create_subscription(String, f'{planner}/events', self._on_event, 100)
-        self.create_subscription(DiagnosticArray, '/diagnostics',
+        self.create_subscription(String, topic(GRAPH_DOT), self._recorder('dot', str),
+                                 history)
+        self.create_subscription(String, topic(EVENTS), self._on_event, 100)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS,
                                  self._recorder('diagnostics', None), 10)
         for agent in agents:
-            self.create_subscription(String, f'{planner}/{agent}/next_action',
+            self.create_subscription(String, topic(next_action_topic(agent)),
                                      lambda msg, agent=agent: self._on_next(agent, msg),
                                      history)
-        self.publishers_by_kind = {
-            NODE: self.create_publisher(String, f'{planner}/solved_nodes', REPORT_QOS),
-            HYPERARC: self.create_publisher(String, f'{planner}/solved_hyperarcs',
-                                            REPORT_QOS),
-        }
-        self.triggers = {name: self.create_client(Trigger, f'{planner}/{name}')
-                         for name in ('get_plan', 'undo', 'reset')}
+        self.publishers_by_kind = {kind: self.create_publisher(String, topic(name), REPORT_QOS)
+                                   for name, kind in REPORT_TOPICS.items()}
+        self.triggers = {name: self.create_client(Trigger, topic(name))
+                         for name in (GET_PLAN, UNDO, RESET)}
         self._set_parameters = self.create_client(SetParameters,
                                                   f'{planner}/set_parameters')
         self._get_parameters = self.create_client(GetParameters,
@@ -162,7 +190,7 @@ class Probe(Node):
         """Wait until the planner hears our reports and answers our services."""
         self.wait_for(lambda: all(p.get_subscription_count() > 0
                                   for p in self.publishers_by_kind.values())
-                      and self.count_publishers(f'{self.planner}/events') > 0
+                      and self.count_publishers(planner_topic(self.planner, EVENTS)) > 0
                       and self.feasible is not None, 'the planner node')
         for client in (*self.triggers.values(), self._set_parameters):
             assert client.wait_for_service(timeout_sec=TIMEOUT), client.srv_name
@@ -194,6 +222,11 @@ class Probe(Node):
                                              timeout_sec=TIMEOUT)
         assert response is not None, 'get_parameters did not answer'
         return parameter_value_to_python(response.values[0])
+
+
+def diagnostic_values(probe: Probe) -> dict[str, str]:
+    """The key/values of the last /diagnostics status the probe received."""
+    return {kv.key: kv.value for kv in probe.diagnostics.status[0].values}
 
 
 class ExpectedState:
@@ -275,9 +308,13 @@ class PlannerUnderTest:
         self.spinner = Spinner(context)
         self._nodes: list[Node] = []
 
-    def planner(self, **parameters) -> PlannerNode:
+    def planner(self, report_queue_limit: Optional[int] = None, **parameters) -> PlannerNode:
+        """A planner node with these ROS parameters (and, to test overload, a report queue
+        shorter than the default)."""
+        options = {} if report_queue_limit is None else {
+            'report_queue_limit': report_queue_limit}
         node = PlannerNode(context=self.context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in parameters.items()])
+            Parameter(k, value=v) for k, v in parameters.items()], **options)
         self._nodes.append(self.spinner.add(node))
         return node
 

@@ -16,7 +16,7 @@ import pytest
 from andor_planner.core.generate import write_table
 from andor_planner.core.graph import load_graph
 from andor_planner.core.planner import HYPERARC, NODE
-from andor_planner.ros.planner_node import report_payload
+from andor_planner.ros.wire import report_payload
 from andor_planner.core.problems import ReportFormatError
 from andor_planner.core.reports import MAX_REPORT_BYTES, MAX_REPORT_ITEMS
 from andor_planner.core.session import Session

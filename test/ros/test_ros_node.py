@@ -11,21 +11,25 @@ import os
 
 from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
+from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 
 from andor_planner.core.agents import load_agents_file
 from andor_planner.core.dot import to_dot
 from andor_planner.core.generate import write_table
 from andor_planner.core.graph import load_graph
+from andor_planner.core.outcomes import RejectionCode
 from andor_planner.core.planner import Item, NODE, HYPERARC, Planner
-from andor_planner.ros.planner_node import PlannerConfigError, PlannerNode
+from andor_planner.ros.parameters import PlannerConfigError
+from andor_planner.ros.planner_node import OFFERED_LOGGED, PlannerNode
 from andor_planner.core.session import Session
 from andor_planner.ros.share import default_graph_path
 
-from ros_harness import assert_probe_matches, ExpectedState, Probe
+from reliability_harness import add_to, LogRecorder
+from ros_harness import (assert_code, assert_probe_matches, diagnostic_values, ExpectedState,
+                         Probe, SOURCE)
 
 SEED = default_graph_path()
-SOURCE = {NODE: 'solved_nodes', HYPERARC: 'solved_hyperarcs'}
 
 
 def cheapest(planner: Planner) -> Item:
@@ -146,18 +150,20 @@ def advance_to_first_lower_graph(probe: Probe, expected: ExpectedState) -> None:
 
 
 REJECTIONS = [
-    ('unknown', NODE, 'Table_Nowhere', 'unknown node'),
-    ('ambiguous', NODE, 'Leg_middlePose', 'ambiguous node name'),
-    ('not yet feasible', HYPERARC, 'h3', 'not feasible yet'),
+    ('unknown', NODE, 'Table_Nowhere', RejectionCode.UNKNOWN_NAME),
+    ('ambiguous', NODE, 'Leg_middlePose', RejectionCode.AMBIGUOUS),
+    ('not yet feasible', HYPERARC, 'h3', RejectionCode.NOT_FEASIBLE),
     ('inactive lower instance', HYPERARC,
-     '{"name": "h2", "graph": "TableAssembly:h2:ConnectLegPlate"}', 'is not active'),
-    ('malformed JSON', HYPERARC, '{"name": "h2", "graph": ', 'malformed report'),
-    ('empty string', NODE, '', 'empty report'),
-    ('already solved', NODE, 'Plate_initialPose', 'already solved'),
-    ('arc on the nodes topic', NODE, 'h0', 'report it on solved_hyperarcs'),
+     '{"name": "h2", "graph": "TableAssembly:h2:ConnectLegPlate"}',
+     RejectionCode.INACTIVE_INSTANCE),
+    ('malformed JSON', HYPERARC, '{"name": "h2", "graph": ', RejectionCode.MALFORMED),
+    ('empty string', NODE, '', RejectionCode.MALFORMED),
+    ('already solved', NODE, 'Plate_initialPose', RejectionCode.ALREADY_SOLVED),
+    ('arc on the nodes topic', NODE, 'h0', RejectionCode.WRONG_KIND),
     ('one bad item spoils the list', NODE, '[{"name": "Leg1_initialPose"}, 5]',
-     'malformed report'),
-    ('unknown agent', HYPERARC, '{"name": "h2", "agent": "nobody"}', 'unknown agent'),
+     RejectionCode.MALFORMED),
+    ('unknown agent', HYPERARC, '{"name": "h2", "agent": "nobody"}',
+     RejectionCode.UNKNOWN_AGENT),
 ]
 
 
@@ -169,12 +175,14 @@ def test_every_rejection_is_an_event_and_changes_nothing(ros):
     plan_before = expected.plan()
     feasible_messages = probe.feasible_count
 
-    for case, kind, payload, reason in REJECTIONS:
+    for case, kind, payload, code in REJECTIONS:
         [outcome] = expected.session.submit(kind, payload)
-        assert not outcome.accepted and reason in outcome.reason, case
+        assert not outcome.accepted, case
         event = probe.send_and_wait_event(kind, payload)
         assert event == expected.event(outcome, SOURCE[kind]), case
-        assert event['accepted'] is False and reason in event['reason'], case
+        assert event['accepted'] is False and event['reason'], case
+        assert event['schema'] == 'andor_planner/event/2'
+        assert_code(event, code)
         # get_plan is answered after the report was handled: the state did not move.
         assert json.loads(probe.call('get_plan').message) == plan_before, case
         assert probe.feasible_count == feasible_messages, f'{case}: feasible republished'
@@ -255,12 +263,23 @@ def test_graph_file_change_at_run_time(ros, tmp_path):
     advance_to_first_lower_graph(probe, expected)
 
     table = write_table(str(tmp_path / 'table'), 3, hierarchical=True)
+    old_revision = expected.planner.revision
+    events_before = len(probe.events)
     result = probe.set_planner_parameter('graph_file', table)
     assert result.successful, result.reason
-    switched = expected_for(table)
+    # From its start, at a revision above the old graph's: ordering by revision holds.
+    switched = expected_for(table, first_revision=old_revision + 1)
     assert_probe_matches(probe, switched, 'the new graph, from its start')
+    assert probe.feasible['revision'] == old_revision + 1
     assert probe.planner_parameter('graph_file') == table
     assert any(i['name'] == 'Plate_initPose' for i in probe.feasible['feasible'])
+    probe.wait_for(lambda: len(probe.events) > events_before, 'the graph_switched event')
+    [event] = probe.events[events_before:]
+    assert event == {'schema': 'andor_planner/event/2', 'source': 'graph_file',
+                     'accepted': True, 'code': None, 'action': 'graph_switched',
+                     'name': table, 'graph': 'TableAssembly', 'agent': None,
+                     'reason': event['reason'], 'effects': [], 'revision': old_revision + 1}
+    assert table in event['reason']
 
     broken = tmp_path / 'broken.txt'
     broken.write_text('Broken 2 Root\nRoot 0\nLeaf x\nh1 1 Root 1 -\nLeaf\n')
@@ -273,10 +292,12 @@ def test_graph_file_change_at_run_time(ros, tmp_path):
     assert json.loads(probe.call('get_plan').message) == switched.plan()
     assert probe.feasible_count == feasible_messages
 
-    # The kept graph still takes reports.
+    # The kept graph still takes reports; the refused switch sent no event.
     [outcome] = switched.session.submit(NODE, 'Plate_initPose')
     assert outcome.accepted
-    probe.send(NODE, 'Plate_initPose')
+    assert probe.send_and_wait_event(NODE, 'Plate_initPose') == switched.event(
+        outcome, SOURCE[NODE])
+    assert [e['action'] for e in probe.events[events_before:]] == ['graph_switched', NODE]
     assert_probe_matches(probe, switched, 'a report after the refused change')
 
     result = probe.set_planner_parameter('lower_leaves', 'report')
@@ -332,3 +353,52 @@ def test_shipped_files_are_found(ros):
     node = ros.planner()
     assert node.get_parameter('graph_file').value == ''
     assert node.get_name() == 'andor_planner'
+
+
+def test_diagnostics_count_reports_since_the_node_started(ros, tmp_path):
+    ros.planner(diagnostics_period=0.1)
+    probe = ros.probe()
+    expected = expected_for(SEED)
+    advance_to_first_lower_graph(probe, expected)                  # 5 accepted
+    assert probe.send_and_wait_event(NODE, 'Table_Nowhere')['accepted'] is False
+    assert probe.call('undo').success and probe.call('reset').success
+    assert probe.send_and_wait_event(NODE, 'Plate_initialPose')['accepted']
+    table = write_table(str(tmp_path / 'table'), 2)
+    assert probe.set_planner_parameter('graph_file', table).successful
+    probe.wait_for(lambda: probe.feasible['graph'] == 'TableAssembly'
+                   and probe.feasible['revision'] > expected.planner.revision + 2,
+                   'the switched graph')
+    assert probe.send_and_wait_event(NODE, 'Plate_initPose')['accepted']
+
+    def counted():
+        if probe.diagnostics is None:
+            return None
+        values = diagnostic_values(probe)
+        return (values['accepted_reports'], values['accepted_reports_this_run'],
+                values['rejected_reports'])
+    # Neither undo, reset nor the switch takes a count back; this run is the new graph's.
+    probe.wait_for(lambda: counted() == ('7', '1', '1'), '/diagnostics counting 7 reports')
+
+
+def test_the_log_says_once_when_the_task_is_solved(ros):
+    logs = add_to(ros, LogRecorder(context=ros.context))
+    ros.planner()
+    probe = ros.probe()
+    play_to_end(probe, expected_for(SEED))
+    line = logs.wait_for('task solved: TableAssembly', Log.INFO)
+    assert '13 report(s) accepted' in line.msg
+    # Later reports (answered, rejected) and publications say nothing more about it.
+    assert probe.send_and_wait_event(NODE, 'Table_FinalPose')['accepted'] is False
+    logs.wait_for("rejected 'Table_FinalPose'", Log.INFO)
+    assert sum('task solved' in r.msg for r in logs.records) == 1
+
+
+def test_the_start_up_log_lists_at_most_ten_offered_items(ros, tmp_path):
+    logs = add_to(ros, LogRecorder(context=ros.context))
+    ros.planner(graph_file=write_table(str(tmp_path / 'table'), 30))
+    line = logs.wait_for('offered first:', Log.INFO)
+    offered = line.msg.split('offered first: ')[1]
+    # The plate and 30 legs are offered: the first ten are named, the rest counted.
+    assert offered.count('node TableAssembly:') == OFFERED_LOGGED == 10
+    assert 'node TableAssembly:Plate_initPose (cost ' in offered
+    assert 'and 21 more; remaining cost' in offered, line.msg

@@ -1,0 +1,64 @@
+"""The planner's health as a diagnostic_msgs/DiagnosticStatus (one per /diagnostics message).
+
+What the node counts itself (reports since it started, across reset, undo and graph
+switches) is in `ReportCounts`; the rest is read from the session.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+from ..core.session import Session
+
+
+@dataclass(slots=True)
+class ReportCounts:
+    """Reports the node answered since it started: neither undo, reset nor a graph switch
+    takes a count back (replayed journal entries are not counted: this process did not
+    answer them)."""
+
+    accepted: int = 0
+    rejected: int = 0
+
+
+def planner_status(node_name: str, session: Session, graph_file: str, counts: ReportCounts,
+                   queued: int) -> DiagnosticStatus:
+    """OK while running or solved, WARN at a dead end, ERROR when the journal cannot be
+    written; the values say the rest (see docs/ros_interface.md)."""
+    planner = session.planner
+    if session.journal_error:
+        level = DiagnosticStatus.ERROR
+        message = f'journal cannot be written: {session.journal_error}'
+    elif planner.dead_end:
+        level, message = DiagnosticStatus.WARN, f'dead end: {planner.dead_end_reason()}'
+    elif planner.solved:
+        level, message = DiagnosticStatus.OK, 'solved'
+    else:
+        level = DiagnosticStatus.OK
+        message = f'running: {planner.accepted_count} report(s) accepted'
+    values = {
+        'graph_loaded': 'true',
+        'graph_file': graph_file,
+        'graph': planner.graph.top.scope,
+        'revision': planner.revision,
+        'solved': planner.solved,
+        'dead_end': planner.dead_end,
+        'dead_end_reason': planner.dead_end_reason() or '',
+        'remaining_cost': planner.remaining_cost,
+        'accepted_reports': counts.accepted,
+        'accepted_reports_this_run': planner.accepted_count,
+        'rejected_reports': counts.rejected,
+        'journal_file': session.journal_file or '',
+        'journal_error': session.journal_error or '',
+        'queued_reports': queued,
+    }
+    return DiagnosticStatus(
+        level=level, name=f'{node_name}: task planner', hardware_id=planner.graph.top.scope,
+        message=message, values=[KeyValue(key=k, value=_value(v)) for k, v in values.items()])
+
+
+def _value(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return '' if value is None else str(value)

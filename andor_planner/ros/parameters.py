@@ -1,0 +1,128 @@
+"""The planner node's parameters: the table with descriptors, and loading what they name.
+
+`PARAMETERS` is what the node declares (and what config/planner.yaml and
+docs/ros_interface.md list); `load_task_graph` and `load_agent_config` turn the values into
+core objects or raise `PlannerConfigError` with every problem, each a line a user can act on.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+from typing import Optional
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+
+from ..core.agents import agent_config, AgentConfig, AgentsFileError
+from ..core.graph import check_graph, TaskGraph
+from ..core.problems import AndOrError
+from .share import find_share_directory, ShareNotFoundError
+
+DEFAULT_HUMAN_SUFFIX = '_human'
+DEFAULT_HUMAN_AGENT = 'human'
+DEFAULT_ROBOT_AGENT = 'robot'
+
+
+class PlannerConfigError(AndOrError):
+    """The node's parameters or files cannot be used; `lines` says why, one problem each."""
+
+    def __init__(self, lines: list[str]):
+        self.lines = list(lines)
+        super().__init__('\n'.join(self.lines))
+
+
+@dataclass(frozen=True, slots=True)
+class LoadedGraph:
+    """A graph file that loaded without errors, and how its path was found."""
+
+    graph: TaskGraph
+    path: str
+    origin: str
+
+
+def load_task_graph(graph_file: str) -> LoadedGraph:
+    """Load ``graph_file`` ('' = the shipped example) or raise PlannerConfigError listing
+    every problem as ``file:line:column: error: message``."""
+    if graph_file:
+        path, origin = os.path.expanduser(graph_file), 'graph_file parameter'
+    else:
+        try:
+            share = find_share_directory()
+        except ShareNotFoundError as err:
+            raise PlannerConfigError([str(err)]) from None
+        path, origin = share.default_graph, f'the shipped default, found via {share.found_by}'
+    graph, problems = check_graph(path)
+    if graph is None:
+        errors = [str(p) for p in problems if p.is_error]
+        raise PlannerConfigError(errors or [f'{path}: error: the graph could not be loaded'])
+    return LoadedGraph(graph, path, origin)
+
+
+def load_agent_config(agents_file: str, human_suffix: str, human_agent: str,
+                      robot_agent: str) -> AgentConfig:
+    """The agents of the run from the node's parameters: one left at its default defers to
+    the agents file, one set to anything else overrides it (the rule of
+    `andor_planner.core.agents.agent_config`)."""
+    try:
+        return agent_config(
+            agents_file,
+            human_suffix=None if human_suffix == DEFAULT_HUMAN_SUFFIX else human_suffix,
+            human=None if human_agent == DEFAULT_HUMAN_AGENT else human_agent,
+            default=None if robot_agent == DEFAULT_ROBOT_AGENT else robot_agent,
+            where='parameters')
+    except AgentsFileError as err:
+        raise PlannerConfigError([str(err)]) from None
+
+
+def _descriptor(description: str, *, read_only: bool = False,
+                float_range: Optional[tuple[float, float]] = None) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if float_range is not None:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float_range[0], to_value=float_range[1], step=0.0)]
+    return descriptor
+
+
+#: name -> (default, descriptor). Semantics-changing options are read-only: changing them
+#: would have to throw the run's progress (and its journal) away; restart the node instead.
+PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
+    'graph_file': ('', _descriptor(
+        'Top-level AND/OR graph file. Empty: the shipped two-leg table assembly. Setting it at '
+        'run time loads and checks the new graph first, then starts over on it (revisions go '
+        'on increasing; ~/events says graph_switched); a graph with errors is refused with '
+        'the problems and the old graph stays.')),
+    'agents_file': ('', _descriptor(
+        'YAML file assigning hyper-arcs to agents (keys agents, default, human, human_suffix, '
+        'assign). Empty: the human_suffix convention.', read_only=True)),
+    'human_suffix': (DEFAULT_HUMAN_SUFFIX, _descriptor(
+        'Hyper-arcs whose name ends in this are the human agent\'s. Left at the default, an '
+        'agents file may set it.', read_only=True)),
+    'human_agent': (DEFAULT_HUMAN_AGENT, _descriptor(
+        'Name of the human agent (a topic name token). Left at the default, an agents file '
+        'may set it.', read_only=True)),
+    'robot_agent': (DEFAULT_ROBOT_AGENT, _descriptor(
+        'Name of the agent of every hyper-arc nothing else assigns (a topic name token). Left '
+        'at the default, an agents file may set it.', read_only=True)),
+    'auto_solve_parents': (False, _descriptor(
+        'Solve the parent of a solved hyper-arc at once, instead of waiting for perception '
+        'to confirm it on solved_nodes.', read_only=True)),
+    'lower_leaves': ('auto', _descriptor(
+        'Leaves of a lower graph when it becomes active. One of: auto (solved at once: they '
+        'stand for the upper arc\'s children), report (the reference\'s behaviour: the client '
+        'reports them again).', read_only=True)),
+    'journal_file': ('', _descriptor(
+        'Append-only journal of accepted reports, replayed at start-up so a restarted node '
+        'resumes. Empty: no journal.', read_only=True)),
+    'publish_dot': (True, _descriptor(
+        'Publish the Graphviz DOT of the current state on ~/graph_dot.')),
+    'publish_period': (0.005, _descriptor(
+        'Least seconds between two publications of the latched state (~/feasible, '
+        '~/assignments, ~/<agent>/next_action). A change is published at once when the last '
+        'publication is older than this, else at the end of the period, so bursts of reports '
+        'cost one publication and the latest state always goes out. 0: after every change.',
+        float_range=(0.0, 1.0))),
+    'dot_period': (0.5, _descriptor(
+        'The same for ~/graph_dot, which is large and slow to build.',
+        float_range=(0.0, 60.0))),
+    'diagnostics_period': (1.0, _descriptor(
+        'Seconds between two messages on /diagnostics.', float_range=(0.1, 60.0))),
+}
