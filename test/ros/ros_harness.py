@@ -52,12 +52,12 @@ def _core_gives_codes() -> bool:
 CORE_GIVES_CODES = _core_gives_codes()
 
 
-def assert_code(event: dict, code: str) -> None:
-    """The event carries `code`, where the core produced the rejection: while the core
-    gives no codes yet, its events must carry null (what the core said), never a made-up
-    one."""
+def assert_code(event: dict, *codes: str) -> None:
+    """The event carries one of `codes`, where the core produced the rejection: while the
+    core gives no codes yet, its events must carry null (what the core said), never a
+    made-up one."""
     if CORE_GIVES_CODES:
-        assert event['code'] == code, event
+        assert event['code'] in codes, event
     else:
         assert event['code'] is None, event
 

@@ -13,11 +13,12 @@ import threading
 
 from andor_planner.core.generate import write_table
 from andor_planner.core.graph import load_graph
+from andor_planner.core.outcomes import RejectionCode
 from andor_planner.core.planner import HYPERARC, NODE
 from andor_planner.core.session import Session
 
 from reliability_harness import add_to, EventLog
-from ros_harness import assert_probe_matches, ExpectedState, Probe, TIMEOUT
+from ros_harness import assert_code, assert_probe_matches, ExpectedState, Probe, TIMEOUT
 
 LEGS = 4
 PLAYS = 5
@@ -88,7 +89,9 @@ def test_exclusive_alternatives_reported_at_once_one_wins(ros, tmp_path):
             [loser] = [e for e in race if not e['accepted']]
             assert {winner['name'], loser['name']} == {'h2', 'h5_human'}, race
             assert loser['graph'] == scope and loser['reason'], loser
-            assert 'consumed' in loser['reason'] or 'already' in loser['reason'], loser
+            # The second found the leg and the plate taken, or the connection made.
+            assert_code(loser, RejectionCode.CONSUMED, RejectionCode.NOT_OFFERED,
+                        RejectionCode.ALREADY_SOLVED)
             winners[winner['agent']] += 1
             # Perception confirms what the winner made, then the leg.
             for name, where in [('Leg_Plate_Connected', scope),

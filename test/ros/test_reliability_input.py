@@ -1,5 +1,5 @@
 """Hostile input on the report topics: whatever bytes arrive, the answer is an event with a
-reason, and the state moves only by the reports the core accepts.
+code and a reason, and the state moves only by the reports the core accepts.
 
 Messages are published serialized (`Publisher.publish(bytes)`), so the node gets exactly the
 bytes chosen here: invalid UTF-8, broken CDR, strings far above the size limit. A parallel
@@ -8,28 +8,21 @@ core session, fed the same payloads, says what the node must answer.
 from __future__ import annotations
 
 import json
-import struct
 
 from hypothesis import given, HealthCheck, Phase, settings, strategies as st
 import pytest
 
 from andor_planner.core.generate import write_table
 from andor_planner.core.graph import load_graph
+from andor_planner.core.outcomes import RejectionCode
 from andor_planner.core.planner import HYPERARC, NODE
-from andor_planner.ros.wire import report_payload
 from andor_planner.core.problems import ReportFormatError
 from andor_planner.core.reports import MAX_REPORT_BYTES, MAX_REPORT_ITEMS
 from andor_planner.core.session import Session
+from andor_planner.ros.wire import report_payload, serialized_string as cdr
 
 from reliability_harness import add_to, EventLog
-from ros_harness import assert_probe_matches, ExpectedState, Probe
-
-SOURCE = {NODE: 'solved_nodes', HYPERARC: 'solved_hyperarcs'}
-
-
-def cdr(data: bytes) -> bytes:
-    """A serialized std_msgs/String (plain CDR, little endian) carrying `data`."""
-    return b'\x00\x01\x00\x00' + struct.pack('<I', len(data) + 1) + data + b'\x00'
+from ros_harness import assert_code, assert_probe_matches, ExpectedState, Probe, SOURCE
 
 
 class Bench:
@@ -66,6 +59,7 @@ class Bench:
         if isinstance(answer, str):
             [event] = events
             assert event['accepted'] is False and event['reason'] == answer, event
+            assert event['code'] == RejectionCode.MALFORMED, event
         else:
             assert events == [self.expected.event(o, SOURCE[kind]) for o in answer]
         accepted = sum(e['accepted'] for e in events)
@@ -86,47 +80,52 @@ def bench(ros, tmp_path) -> Bench:
     return Bench(ros, tmp_path)
 
 
-def reason_of(bench: Bench, kind: str, serialized: bytes) -> str:
-    [event] = bench.send(kind, serialized)
-    assert event['accepted'] is False, event
-    return event['reason']
+def unread(serialized: bytes) -> bool:
+    """Whether the node refuses the message before the core sees it."""
+    try:
+        report_payload(serialized)
+    except ReportFormatError:
+        return True
+    return False
 
 
 # ----------------------------------------------------------------------------------------
+MALFORMED, UNKNOWN_NAME = RejectionCode.MALFORMED, RejectionCode.UNKNOWN_NAME
 HOSTILE = [
-    ('binary junk', cdr(bytes(range(128, 256))), 'not UTF-8'),
-    ('a NUL inside', cdr(b'Leg1_T\x00Leg2_T'), 'control characters'),
-    ('not CDR at all', b'\x07\x07', 'cannot decode the message'),
-    ('a CDR length past the end', b'\x00\x01\x00\x00\xff\xff\xff\x7fLeg1_T\x00',
-     'truncated message'),
-    ('one byte above the limit', cdr(b'a' * (MAX_REPORT_BYTES + 1)), 'above the limit'),
-    ('a megabyte', cdr(b'[' * (1 << 20)), 'above the limit of 65536 bytes'),
-    ('deeply nested lists', cdr(b'[' * 30000 + b']' * 30000), 'nested too deeply'),
-    ('deeply nested objects', cdr(b'{"name":' * 6000 + b'"x"' + b'}' * 6000),
-     'nested too deeply'),
-    ('a number', cdr(b'5'), 'unknown node'),
-    ('JSON null in a list', cdr(b'[null]'), 'expected a name or an object'),
-    ('a name that is a list', cdr(b'{"name": ["Leg1_T"]}'), '"name" must be a string'),
-    ('an unknown key', cdr(b'{"name": "Leg1_T", "scope": "TableAssembly"}'),
-     'write "graph" for the scope'),
-    ('a graph that is an object', cdr(b'{"name": "Leg1_T", "graph": {}}'),
-     '"graph" must be a string'),
-    ('an empty list', cdr(b'[]'), 'nothing to report'),
+    ('binary junk', cdr(bytes(range(128, 256))), MALFORMED),
+    ('a NUL inside', cdr(b'Leg1_T\x00Leg2_T'), MALFORMED),
+    ('not CDR at all', b'\x07\x07', MALFORMED),
+    ('a CDR length past the end', b'\x00\x01\x00\x00\xff\xff\xff\x7fLeg1_T\x00', MALFORMED),
+    ('one byte above the limit', cdr(b'a' * (MAX_REPORT_BYTES + 1)), MALFORMED),
+    ('a megabyte', cdr(b'[' * (1 << 20)), MALFORMED),
+    ('deeply nested lists', cdr(b'[' * 30000 + b']' * 30000), MALFORMED),
+    ('deeply nested objects', cdr(b'{"name":' * 6000 + b'"x"' + b'}' * 6000), MALFORMED),
+    ('a number', cdr(b'5'), UNKNOWN_NAME),
+    ('JSON null in a list', cdr(b'[null]'), MALFORMED),
+    ('a name that is a list', cdr(b'{"name": ["Leg1_T"]}'), MALFORMED),
+    ('an unknown key', cdr(b'{"name": "Leg1_T", "scope": "TableAssembly"}'), MALFORMED),
+    ('a graph that is an object', cdr(b'{"name": "Leg1_T", "graph": {}}'), MALFORMED),
+    ('an empty list', cdr(b'[]'), MALFORMED),
     ('a list above the item limit',
-     cdr(json.dumps(['Leg1_T'] * (MAX_REPORT_ITEMS + 1)).encode()), 'the limit is 1000'),
-    ('a name with a space', cdr(b'Leg1 T'), 'whitespace'),
-    ('a name with a newline', cdr(b'"Leg1_T\\n"'), 'whitespace'),
-    ('a zero-width space', cdr('Leg1_T\u200b'.encode()), 'control characters'),
-    ('a lone surrogate', cdr(b'"\\ud800"'), 'control characters'),
-    ('a unicode name', cdr('Tisch_f\u00fc\u00dfe_\U0001f916'.encode()), 'unknown node'),
-    ('a name above the name limit', cdr(b'L' * 600), '600 characters long'),
+     cdr(json.dumps(['Leg1_T'] * (MAX_REPORT_ITEMS + 1)).encode()), MALFORMED),
+    ('a name with a space', cdr(b'Leg1 T'), MALFORMED),
+    ('a name with a newline', cdr(b'"Leg1_T\\n"'), MALFORMED),
+    ('a zero-width space', cdr('Leg1_T\u200b'.encode()), MALFORMED),
+    ('a lone surrogate', cdr(b'"\\ud800"'), MALFORMED),
+    ('a unicode name', cdr('Tisch_f\u00fc\u00dfe_\U0001f916'.encode()), UNKNOWN_NAME),
+    ('a name above the name limit', cdr(b'L' * 600), MALFORMED),
 ]
 
 
-@pytest.mark.parametrize('case, serialized, reason', HOSTILE, ids=[c[0] for c in HOSTILE])
-def test_hostile_messages_are_rejected_with_a_reason_and_change_nothing(bench, case,
-                                                                        serialized, reason):
-    assert reason in reason_of(bench, NODE, serialized), case
+@pytest.mark.parametrize('case, serialized, code', HOSTILE, ids=[c[0] for c in HOSTILE])
+def test_hostile_messages_are_rejected_with_a_code_and_change_nothing(bench, case,
+                                                                      serialized, code):
+    [event] = bench.send(NODE, serialized)
+    assert event['accepted'] is False and event['reason'], case
+    if unread(serialized):
+        assert event['code'] == code, case          # the node's own rejection
+    else:
+        assert_code(event, code)                    # the core's
     # ... and the node still takes a good report.
     [event] = bench.send(NODE, cdr(b'Leg1_T'))
     assert event['accepted'], event
@@ -137,6 +136,8 @@ def test_a_list_of_a_thousand_unknown_names_is_a_thousand_rejections(bench):
     events = bench.send(NODE, cdr(json.dumps(names).encode()))
     assert [e['name'] for e in events] == names
     assert not any(e['accepted'] for e in events)
+    for event in events:
+        assert_code(event, UNKNOWN_NAME)
 
 
 # ----------------------------------------------------------------------------------------

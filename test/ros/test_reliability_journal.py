@@ -21,11 +21,13 @@ from rcl_interfaces.msg import Log
 from andor_planner.core.generate import write_table
 from andor_planner.core.graph import load_graph
 from andor_planner.core.journal import read_journal, SCHEMA_JOURNAL
+from andor_planner.core.outcomes import RejectionCode
 from andor_planner.core.session import Session
 
 from reliability_harness import (add_to, localhost_ros, LogRecorder, PlannerProcess,
                                  ros_environment, unique_namespace)
-from ros_harness import assert_probe_matches, ExpectedState, Probe, subprocess_domain
+from ros_harness import (assert_code, assert_probe_matches, diagnostic_values, ExpectedState,
+                         Probe, subprocess_domain)
 
 
 @pytest.fixture
@@ -68,22 +70,19 @@ def expected_after(top: str, reports: list[tuple[str, str]], resets: int = 0,
     return expected
 
 
-def diagnostic_values(probe: Probe) -> dict[str, str]:
-    return {kv.key: kv.value for kv in probe.diagnostics.status[0].values}
-
-
 def assert_refuses_changes(probe: Probe, expected: ExpectedState, why: str) -> None:
-    """Reports, undo and reset are refused with the journal's reason; nothing moves."""
+    """Reports, undo and reset are refused as journal_error, the reason saying `why`;
+    nothing moves."""
     item = min(expected.planner.feasible(), key=lambda pair: pair[1])[0]
     published = probe.feasible_count
     report = json.dumps({'name': item.name, 'graph': item.scope})
     event = probe.send_and_wait_event(item.kind, report)
-    assert event['accepted'] is False, event
-    assert 'journal cannot be written' in event['reason'] and why in event['reason'], event
+    assert event['accepted'] is False and why in event['reason'], event
+    assert_code(event, RejectionCode.JOURNAL_ERROR)
     for service in ('undo', 'reset'):
         response = probe.call(service)
         assert response.success is False
-        assert 'journal cannot be written' in json.loads(response.message)['reason']
+        assert_code(json.loads(response.message), RejectionCode.JOURNAL_ERROR)
     assert_probe_matches(probe, expected, 'after the refused changes')
     assert probe.feasible_count == published, 'a refusal republished the state'
     assert json.loads(probe.call('get_plan').message) == expected.plan()
@@ -237,11 +236,14 @@ def test_a_journal_that_fills_up_mid_run_refuses_and_keeps_no_half_report(tmp_pa
                 accepted.append((kind, payload))
                 assert len(accepted) <= room // 60, 'the limit never bit'
             assert 'File too large' in event['reason'], event
-            # Said once on ~/events too, as its own event.
+            assert_code(event, RejectionCode.JOURNAL_ERROR)
+            # Said once on ~/events too, as the node's own event.
             probe.wait_for(lambda: any(e['source'] == 'journal' for e in probe.events),
                            'the journal event')
             [told] = [e for e in probe.events if e['source'] == 'journal']
-            assert told['accepted'] is False and 'File too large' in told['reason']
+            assert told['accepted'] is False and told['action'] == 'journal', told
+            assert told['code'] == RejectionCode.JOURNAL_ERROR, told
+            assert 'File too large' in told['reason'] and told['name'] == str(journal)
             expected = expected_after(top, accepted, resets)
             assert_refuses_changes(probe, expected, 'File too large')
         node.kill()
