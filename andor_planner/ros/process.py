@@ -36,8 +36,10 @@ def init_ros(args: Optional[Sequence[str]]) -> None:
     except RuntimeError as err:
         # rclpy's RCLError and UnknownROSArgsError are RuntimeErrors of its C extension.
         if type(err).__name__ == 'UnknownROSArgsError':
-            raise RosArgumentsError(f'unknown ROS argument(s): {_rcl_text(str(err))}') \
-                from None
+            # Its text is the Python repr of the list of arguments.
+            unknown = re.findall(r"'([^']*)'", str(err)) or [str(err)]
+            raise RosArgumentsError('unknown ROS argument(s): ' + ' '.join(unknown)
+                                    + ' (see `--ros-args --help`)') from None
         raise RosArgumentsError(_rcl_text(str(err))) from None
 
 

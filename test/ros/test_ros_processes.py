@@ -193,3 +193,27 @@ def test_what_ros2_run_needs(processes, tmp_path, monkeypatch):
     assert stop(node, signal.SIGINT) == 0
     log = processes.stderr(node)
     assert 'found via the ament index' in log and 'Traceback' not in log, log
+
+
+@pytest.mark.parametrize('case, contents, exit_code, message', [
+    ('missing', None, 2, 'params file {path}: cannot read it: No such file or directory'),
+    ('not YAML', 'andor_planner:\n  ros__parameters:\n    graph_file: [1, 2\n', 2,
+     'params file {path}:4:1: not valid YAML: '),
+    ('not a params file', '- a\n- list\n', 2, "Couldn't parse params file: '--params-file "
+     "{path}'"),
+    ('a value of the wrong type', 'andor_planner:\n  ros__parameters:\n'
+     '    publish_period: "fast"\n', 1, "parameter publish_period: Trying to set parameter "
+     "'publish_period' to 'fast' of type 'STRING', expecting type 'DOUBLE'"),
+])
+def test_a_params_file_that_cannot_be_used_is_one_clear_error(processes, tmp_path, case,
+                                                               contents, exit_code, message):
+    path = tmp_path / 'planner.yaml'
+    if contents is not None:
+        path.write_text(contents)
+    env = ros_environment(tmp_path, subprocess_domain(), run_source=True)
+    node = processes.start('planner_node', entry_point('planner_node') + [
+        '--ros-args', '--params-file', str(path)], env)
+    assert node.wait(timeout=60) == exit_code, case
+    log = processes.stderr(node)
+    assert message.format(path=path) in log, log
+    assert 'not started' in log and 'Traceback' not in log and '.c:' not in log, log
