@@ -26,8 +26,8 @@ ROS domain of the benchmark's own, logs in a temporary folder):
   ``~/get_plan`` every 0.1 s to see that the node stays responsive.
 
 Printed per rate: reports sent per second (sustained: all reports over the sending time),
-the node's answers per second, lost reports (sent without an event), order and final-state
-checks, the latency from sending an accepted report to receiving a ``~/feasible`` that
+the node's answers per second, lost reports (sent without an event), reports refused as
+``overloaded`` (by the events' code: answered, not applied), order and final-state checks, the latency from sending an accepted report to receiving a ``~/feasible`` that
 includes it (median, p99, max; measured in the publisher, which listens to ``~/feasible``
 only), and the ``~/get_plan`` round trips of the monitor during the load (median/max and the
 number of calls). At the 5000/s target the publisher sends as fast as the node lets it: it
@@ -63,11 +63,14 @@ from andor_planner.core.generate import write_table  # noqa: E402
 from andor_planner.core.graph import load_graph  # noqa: E402
 from andor_planner.core.planner import HYPERARC, NODE  # noqa: E402
 from andor_planner.core.session import Session  # noqa: E402
-from andor_planner.ros.interface import LATCHED_QOS, REPORT_QOS  # noqa: E402
+from andor_planner.core.outcomes import RejectionCode  # noqa: E402
+from andor_planner.ros.interface import (DEFAULT_PLANNER, EVENTS, FEASIBLE,  # noqa: E402
+                                         GET_PLAN, LATCHED_QOS, planner_topic, REPORT_QOS,
+                                         REPORT_TOPICS, RESET)
 from andor_planner.ros.planner_node import GIL_SWITCH_INTERVAL  # noqa: E402
 
-PLANNER = '/andor_planner'
-TOPIC = {NODE: 'solved_nodes', HYPERARC: 'solved_hyperarcs'}
+PLANNER = DEFAULT_PLANNER
+TOPIC = {kind: topic for topic, kind in REPORT_TOPICS.items()}
 TIMEOUT = 30.0
 
 
@@ -125,13 +128,13 @@ class LoadPublisher(Node):
 
     def __init__(self, **kwargs):
         super().__init__('load_publisher', **kwargs)
-        self.pubs = {kind: self.create_publisher(String, f'{PLANNER}/{topic}', REPORT_QOS)
+        self.pubs = {kind: self.create_publisher(String, planner_topic(PLANNER, topic), REPORT_QOS)
                      for kind, topic in TOPIC.items()}
-        self.reset = self.create_client(Trigger, f'{PLANNER}/reset')
+        self.reset = self.create_client(Trigger, planner_topic(PLANNER, RESET))
         self.revision = 0
         self.received: list[tuple[float, int]] = []     # (time, revision) of ~/feasible
         self.changed = threading.Condition()
-        self.create_subscription(String, f'{PLANNER}/feasible', self._on_feasible,
+        self.create_subscription(String, planner_topic(PLANNER, FEASIBLE), self._on_feasible,
                                  LATCHED_QOS)
 
     def _on_feasible(self, msg: String) -> None:
@@ -220,10 +223,11 @@ class Monitor(Node):
         self.feasible: list[tuple[float, int]] = []
         self.last_feasible: Optional[str] = None
         self.changed = threading.Condition()
-        self.create_subscription(String, f'{PLANNER}/events', self._on_event, REPORT_QOS)
-        self.create_subscription(String, f'{PLANNER}/feasible', self._on_feasible,
+        self.create_subscription(String, planner_topic(PLANNER, EVENTS), self._on_event,
+                                 REPORT_QOS)
+        self.create_subscription(String, planner_topic(PLANNER, FEASIBLE), self._on_feasible,
                                  LATCHED_QOS)
-        self.get_plan = self.create_client(Trigger, f'{PLANNER}/get_plan')
+        self.get_plan = self.create_client(Trigger, planner_topic(PLANNER, GET_PLAN))
 
     def _on_event(self, msg: String) -> None:
         # Decoded after the run: the monitor must keep up with the node.
@@ -274,7 +278,7 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
                 and monitor.get_plan.wait_for_service(timeout_sec=TIMEOUT)):
             raise SystemExit('monitor: the planner node did not come up')
         deadline = time.monotonic() + TIMEOUT
-        while monitor.count_publishers(f'{PLANNER}/events') == 0:
+        while monitor.count_publishers(planner_topic(PLANNER, EVENTS)) == 0:
             if time.monotonic() > deadline:
                 raise SystemExit('monitor: no ~/events publisher')
             time.sleep(0.05)
@@ -361,6 +365,8 @@ def measure(rate: int, record: dict, monitor: Monitor, plan_times: list[float],
         'sent_per_s': len(sent) / duration,
         'answered_per_s': len(reports) / (last_answer - sent[0][0]),
         'lost': len(sent) - len(reports),
+        # Refused because the node's queue was full (answered, but not applied).
+        'overloaded': sum(e['code'] == RejectionCode.OVERLOADED for _, e in reports),
         'in_order': in_order,
         'final_state_ok': final == record['final_feasible'],
         'latency_ms': {name: 1000 * value for name, value in (
@@ -412,7 +418,7 @@ def print_row(r: dict, header: bool, journal: bool) -> None:
     if header:
         print(f'journal: {"on (fsync per accepted report)" if journal else "off"}')
         print(f'{"target/s":>9} {"sent":>7} {"sent/s":>8} {"answered/s":>10} {"lost":>5} '
-              f'{"order":>5} {"final":>5} {"lat med":>8} {"p99":>7} {"max":>7} '
+              f'{"ovld":>5} {"order":>5} {"final":>5} {"lat med":>8} {"p99":>7} {"max":>7} '
               f'{"get_plan med/max (n)":>22}')
     lat = r['latency_ms'] or {'median': float('nan'), 'p99': float('nan'),
                               'max': float('nan')}
@@ -420,7 +426,7 @@ def print_row(r: dict, header: bool, journal: bool) -> None:
     plan_text = (f'{plan["median"]:.1f}/{plan["max"]:.1f} ms ({plan["calls"]})'
                  if plan else '-')
     print(f'{r["rate"]:>9} {r["sent"]:>7} {r["sent_per_s"]:>8.0f} {r["answered_per_s"]:>10.0f} '
-          f'{r["lost"]:>5} {"ok" if r["in_order"] else "BAD":>5} '
+          f'{r["lost"]:>5} {r["overloaded"]:>5} {"ok" if r["in_order"] else "BAD":>5} '
           f'{"ok" if r["final_state_ok"] else "BAD":>5} {lat["median"]:>6.1f}ms '
           f'{lat["p99"]:>5.1f}ms {lat["max"]:>5.1f}ms {plan_text:>22}', flush=True)
 
