@@ -27,10 +27,11 @@ ROS domain of the benchmark's own, logs in a temporary folder):
 
 Printed per rate: reports sent per second (sustained: all reports over the sending time),
 the node's answers per second, lost reports (sent without an event), reports refused as
-``overloaded`` (by the events' code: answered, not applied), order and final-state checks, the latency from sending an accepted report to receiving a ``~/feasible`` that
-includes it (median, p99, max; measured in the publisher, which listens to ``~/feasible``
-only), and the ``~/get_plan`` round trips of the monitor during the load (median/max and the
-number of calls). At the 5000/s target the publisher sends as fast as the node lets it: it
+``overloaded`` (by the events' code: answered, not applied), order and final-state checks,
+the latency from sending an accepted report to receiving a ``~/feasible`` that includes it
+(median, p99, max; measured in the publisher, which listens to ``~/feasible`` only), and the
+``~/get_plan`` round trips of the monitor during the load (median/max and the number of
+calls). At the 5000/s target the publisher sends as fast as the node lets it: it
 waits for ``~/feasible`` twice a play, so the sustained rate is the node's capacity.
 """
 from __future__ import annotations

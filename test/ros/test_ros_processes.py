@@ -206,7 +206,7 @@ def test_what_ros2_run_needs(processes, tmp_path, monkeypatch):
      "'publish_period' to 'fast' of type 'STRING', expecting type 'DOUBLE'"),
 ])
 def test_a_params_file_that_cannot_be_used_is_one_clear_error(processes, tmp_path, case,
-                                                               contents, exit_code, message):
+                                                              contents, exit_code, message):
     path = tmp_path / 'planner.yaml'
     if contents is not None:
         path.write_text(contents)
