@@ -1,10 +1,15 @@
 # Defaults of the andor_planner node, in ROS 2 params-file form:
 #   ros2 run andor_planner planner_node --ros-args --params-file config/planner.yaml
 # Copy this file and change what you need. Paths are relative to the working directory.
+# A params file that is missing or not YAML stops the node with one line (exit code 2);
+# a value of the wrong type, with every such problem listed (exit code 1).
+# The table of these parameters, with their descriptors: andor_planner/ros/parameters.py.
 andor_planner:
   ros__parameters:
     # Top-level AND/OR graph file; empty: the shipped two-leg table assembly.
-    # Settable at run time (the new graph is checked first; a broken one is refused).
+    # Settable at run time: the new graph is checked first (a broken one is refused and the
+    # old one stays); the run starts over on it, revisions go on increasing, and ~/events
+    # says graph_switched.
     graph_file: ""
     # YAML file assigning hyper-arcs to agents; empty: the human_suffix convention.
     agents_file: ""
