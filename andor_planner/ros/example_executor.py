@@ -149,12 +149,7 @@ class ExampleExecutor(Node):
         if not isinstance(event, dict) or event.get('action') not in self._report_pubs:
             return
         if event.get('code') == RejectionCode.OVERLOADED:
-            # The planner read nothing of it; the event names it by the start of its text.
-            refused = [p for p in self._unanswered
-                       if excerpt(p, EXCERPT_CHARACTERS) == event.get('name')]
-            self._to_resend.update(refused)
-            if refused and self._resend_timer is None:
-                self._resend_timer = self.create_timer(RESEND_DELAY, self._resend)
+            self._resend_later(event.get('name'))
             return
         agent = event.get('agent') if event['action'] == 'hyperarc' else None
         payload = report_payload(event.get('name'), event.get('graph'), agent)
@@ -164,6 +159,14 @@ class ExampleExecutor(Node):
         log = self.get_logger().info if code in _OVERTAKEN else self.get_logger().warning
         log(f'{event["action"]} {event.get("graph")}:{event.get("name")} refused '
             f'[{code}]: {event.get("reason")}')
+
+    def _resend_later(self, named: object) -> None:
+        """The planner read nothing of a report it refused as overloaded; the event names it
+        by the start of its text: send every unanswered report of ours so named again."""
+        refused = [p for p in self._unanswered if excerpt(p, EXCERPT_CHARACTERS) == named]
+        self._to_resend.update(refused)
+        if refused and self._resend_timer is None:
+            self._resend_timer = self.create_timer(RESEND_DELAY, self._resend)
 
     def _resend(self) -> None:
         self.destroy_timer(self._resend_timer)

@@ -390,17 +390,9 @@ class PlannerNode(Node):
         time (one journal fsync per batch, then the events, then the state), and publishes
         pending state changes when they are due."""
         while True:
-            with self._queue_changed:
-                while not self._queue and not self._stopping:
-                    due = [d for d in (self._state_out.due_in(), self._dot_out.due_in())
-                           if d is not None]
-                    if due and min(due) <= 0:
-                        break
-                    self._queue_changed.wait(min(due) if due else None)
-                if self._stopping:
-                    return
-                batch = [self._queue.popleft() for _ in range(min(len(self._queue),
-                                                                  MAX_BATCH))]
+            batch = self._next_batch()
+            if batch is None:
+                return
             try:
                 with self._lock:
                     if batch:
@@ -412,6 +404,20 @@ class PlannerNode(Node):
                     return      # shutting down: the publishers are gone
                 self.get_logger().error(f'reports: internal error {type(err).__name__}: '
                                         f'{err}\n' + traceback.format_exc())
+
+    def _next_batch(self) -> Optional[list[tuple[str, str, bytes]]]:
+        """Wait until reports are queued or a pending publication is due; take up to
+        MAX_BATCH reports (maybe none). None: the node is stopping."""
+        with self._queue_changed:
+            while not self._queue and not self._stopping:
+                due = [d for d in (self._state_out.due_in(), self._dot_out.due_in())
+                       if d is not None]
+                if due and min(due) <= 0:
+                    break
+                self._queue_changed.wait(min(due) if due else None)
+            if self._stopping:
+                return None
+            return [self._queue.popleft() for _ in range(min(len(self._queue), MAX_BATCH))]
 
     def _apply_batch(self, batch: list[tuple[str, str, bytes]]) -> None:
         """Apply a batch of serialized reports and answer each on ~/events (under the
