@@ -199,11 +199,16 @@ class Probe(Node):
         self.publishers_by_kind[kind].publish(String(data=payload))
 
     def send_and_wait_event(self, kind: str, payload: str) -> dict:
-        """Send one single-item report and return the event the planner answered with."""
+        """Send one single-item report and return the event the planner answered with (the
+        first after it from that topic: the node's own events, a graph switch or a failed
+        journal, may come in between)."""
         before = len(self.events)
         self.send(kind, payload)
-        self.wait_for(lambda: len(self.events) > before, f'the event for {payload!r}')
-        return self.events[before]
+
+        def answers() -> list[dict]:
+            return [e for e in self.events[before:] if e['source'] == SOURCE[kind]]
+        self.wait_for(lambda: answers(), f'the event for {payload!r}')
+        return answers()[0]
 
     def call(self, service: str) -> Trigger.Response:
         response = self.triggers[service].call(Trigger.Request(), timeout_sec=TIMEOUT)
