@@ -124,11 +124,12 @@ def assignments_document(planner: PlannerView,
 
 
 def event_document(outcome: Outcome, revision: int, source: str) -> dict:
-    """One report, undo or reset, accepted or rejected, with the reason."""
+    """One report, undo or reset, accepted or rejected: `code` (a RejectionCode's value,
+    null when accepted) for programs, `reason` for people. Schema 2 added `code`."""
     return {'schema': SCHEMA_EVENT, 'source': source, 'accepted': outcome.accepted,
+            'code': None if outcome.code is None else str(outcome.code),
             'action': outcome.action, 'name': outcome.name, 'graph': outcome.scope,
             'agent': outcome.agent, 'reason': outcome.reason,
-            'code': None if outcome.code is None else str(outcome.code),
             'effects': list(outcome.effects), 'revision': revision}
 
 
