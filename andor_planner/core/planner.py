@@ -160,17 +160,18 @@ class Planner(PlannerView):
         """Mark an agent available or not. The arcs of an unavailable agent are not
         assigned and every solution through them costs infinity; they stay reportable (an
         agent who does one anyway is followed). Kept across reset; undo does not change
-        it. Marking an agent as it already is changes nothing (accepted, same revision)."""
+        it. Marking an agent as it already is changes nothing but the revision (every
+        accepted change of the cell is one revision, so events can be ordered by it)."""
         if agent not in self.agents.agents:
             return Outcome.rejected(AVAILABILITY, agent, None,
                                     _unknown_agent(agent, self.agents), agent)
         changed = self._state.set_available(agent, available, reason)
         word = 'available' if available else 'unavailable'
+        self._revision += 1
         if not changed:
             return Outcome(True, AVAILABILITY, agent, None, f'{agent} is already {word}',
                            agent)
         self._costs.update(*self._state.take_changes())
-        self._revision += 1
         text = f'{agent} is {word}' + (f' ({reason})' if reason else '')
         effects = ()
         if self.dead_end:

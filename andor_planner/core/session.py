@@ -126,9 +126,9 @@ class Session:
         if refusal is not None:
             return Outcome.rejected(AVAILABILITY, agent, None, refusal, agent)
         planner = self.planner
-        if agent in planner.agents.agents and planner.agent_available(agent) != available \
-                and not self._record({'op': AVAILABILITY, 'agent': agent,
-                                      'available': available, 'reason': reason}):
+        if agent in planner.agents.agents and not self._record({
+                'op': AVAILABILITY, 'agent': agent, 'available': available,
+                'reason': reason}):
             return Outcome.rejected(AVAILABILITY, agent, None, self._refusal(), agent)
         return planner.set_availability(agent, available, reason)
 

@@ -12,6 +12,10 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from ..core.session import Session
 
 
+#: Blocked hyper-arcs named one by one in the diagnostics; the others are counted.
+BLOCKED_LISTED = 10
+
+
 @dataclass(slots=True)
 class ReportCounts:
     """Reports the node answered since it started: neither undo, reset nor a graph switch
@@ -37,6 +41,13 @@ def planner_status(node_name: str, session: Session, graph_file: str, counts: Re
     else:
         level = DiagnosticStatus.OK
         message = f'running: {planner.accepted_count} report(s) accepted'
+    blocked = planner.failed_arc_ids()
+    away = planner.unavailable_agents
+    if not planner.solved and (blocked or away) and level == DiagnosticStatus.OK:
+        # Still running, but around something: worth a look from whoever watches.
+        level = DiagnosticStatus.WARN
+        message += (f'; {len(blocked)} hyper-arc(s) blocked by failures' if blocked else '') \
+            + (f'; unavailable: {", ".join(away)}' if away else '')
     values = {
         'graph_loaded': 'true',
         'graph_file': graph_file,
@@ -52,6 +63,13 @@ def planner_status(node_name: str, session: Session, graph_file: str, counts: Re
         'journal_file': session.journal_file or '',
         'journal_error': session.journal_error or '',
         'queued_reports': queued,
+        'blocked_hyperarcs': ', '.join(planner.arc_item(a).scoped_name
+                                       for a in blocked[:BLOCKED_LISTED])
+        + (f' and {len(blocked) - BLOCKED_LISTED} more' if len(blocked) > BLOCKED_LISTED
+           else ''),
+        'failed_reports': sum(planner.arc_failures(a) for a in blocked),
+        'unavailable_agents': ', '.join(f'{agent} ({why})' if why else agent
+                                        for agent, why in away.items()),
     }
     return DiagnosticStatus(
         level=level, name=f'{node_name}: task planner', hardware_id=planner.graph.top.scope,

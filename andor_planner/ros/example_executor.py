@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import random
 import sys
 from typing import Optional
 
@@ -56,10 +57,16 @@ class ExampleExecutor(Node):
     """
 
     def __init__(self, agents: list[str], delay: float, planner: str = DEFAULT_PLANNER,
-                 confirm_states: bool = True, exit_when_solved: bool = False, **kwargs):
+                 confirm_states: bool = True, exit_when_solved: bool = False,
+                 fail_probability: float = 0.0, seed: Optional[int] = None, **kwargs):
         super().__init__('example_executor', **kwargs)
         self.delay = delay
         self.exit_when_solved = exit_when_solved
+        #: Each action fails with this probability (reported on failed_hyperarcs), so a
+        #: cell can be shown routing around failures end to end.
+        self.fail_probability = fail_probability
+        self._rng = random.Random(seed)
+        self.failed = 0
         self.done = False
         #: Reports refused as overloaded and sent again (a count, for the log and tests).
         self.resent = 0
@@ -104,6 +111,14 @@ class ExampleExecutor(Node):
         self.destroy_timer(timer)
         if self._wanted.get(agent) == action:
             scope, name = split_scoped_name(action)
+            if self.fail_probability and self._rng.random() < self.fail_probability:
+                self.failed += 1
+                self._send('failed', json.dumps(
+                    {'name': name, 'graph': scope, 'agent': agent,
+                     'reason': 'simulated failure (--fail-probability)'},
+                    separators=(',', ':')))
+                self.get_logger().warning(f'{agent}: FAILED {action}')
+                return
             self._send('hyperarc', report_payload(name, scope, agent))
             self.get_logger().info(f'{agent}: done {action}')
         else:
@@ -204,9 +219,17 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
                         'perception node (default on)')
     parser.add_argument('--exit-when-solved', action='store_true',
                         help='exit once the planner says the graph is solved')
+    parser.add_argument('--fail-probability', type=float, default=0.0, metavar='P',
+                        help='report each action as failed with probability P instead of '
+                        'done (on failed_hyperarcs), to show the planner routing around '
+                        'failures (default 0)')
+    parser.add_argument('--seed', type=int, default=None,
+                        help='seed of --fail-probability (default: a different run each time)')
     args = parser.parse_args(argv)
     if args.delay < 0:
         parser.error('--delay must be >= 0')
+    if not 0.0 <= args.fail_probability <= 1.0:
+        parser.error('--fail-probability must be between 0 and 1')
     args.agent = args.agent or ['robot']
     return args
 
@@ -222,7 +245,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         rclpy.logging.get_logger('example_executor').fatal(f'not started: {err}')
         return EXIT_USAGE
     node = ExampleExecutor(args.agent, args.delay, args.planner, args.confirm_states,
-                           args.exit_when_solved)
+                           args.exit_when_solved, args.fail_probability, args.seed)
 
     def spin() -> None:
         while rclpy.ok() and not node.done:

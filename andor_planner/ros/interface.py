@@ -33,8 +33,9 @@ GET_PLAN = 'get_plan'
 UNDO = 'undo'
 RESET = 'reset'
 
-#: The report topics and the report kind each carries.
-REPORT_TOPICS = {SOLVED_NODES: 'node', SOLVED_HYPERARCS: 'hyperarc'}
+#: The report topics and the report kind each carries (the kinds `Session.submit` takes).
+REPORT_TOPICS = {SOLVED_NODES: 'node', SOLVED_HYPERARCS: 'hyperarc',
+                 FAILED_HYPERARCS: 'failed', AGENT_AVAILABILITY: 'availability'}
 
 #: Keep-last depth of the report inputs: ten seconds of reports at 1000/s fit, so a burst
 #: while the node is busy (a graph switch, a slow journal disk) loses nothing.
