@@ -22,6 +22,8 @@ andor_planner:
     # Leaves of a lower graph on activation: "auto" (solved at once) or "report" (the
     # reference's behaviour: the client reports them again).
     lower_leaves: "auto"
+    # Failures of a hyper-arc (on ~/failed_hyperarcs) after which it is blocked (1 to 1000).
+    failures_to_block: 1
     # Journal of accepted reports, replayed on start-up; empty: none.
     journal_file: ""
     # Publish the Graphviz DOT of the state on ~/graph_dot.

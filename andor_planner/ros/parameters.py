@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import os
 from typing import Optional
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 from ..core.agents import agent_config, AgentConfig, AgentsFileError
 from ..core.graph import check_graph, TaskGraph
@@ -74,11 +74,15 @@ def load_agent_config(agents_file: str, human_suffix: str, human_agent: str,
 
 
 def _descriptor(description: str, *, read_only: bool = False,
-                float_range: Optional[tuple[float, float]] = None) -> ParameterDescriptor:
+                float_range: Optional[tuple[float, float]] = None,
+                integer_range: Optional[tuple[int, int]] = None) -> ParameterDescriptor:
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
     if float_range is not None:
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=float_range[0], to_value=float_range[1], step=0.0)]
+    if integer_range is not None:
+        descriptor.integer_range = [IntegerRange(
+            from_value=integer_range[0], to_value=integer_range[1], step=1)]
     return descriptor
 
 
@@ -109,6 +113,10 @@ PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
         'Leaves of a lower graph when it becomes active. One of: auto (solved at once: they '
         'stand for the upper arc\'s children), report (the reference\'s behaviour: the client '
         'reports them again).', read_only=True)),
+    'failures_to_block': (1, _descriptor(
+        'Failures of a hyper-arc (reports on ~/failed_hyperarcs) after which it is blocked: '
+        'no longer offered, and every solution through it costs infinity. 1: the first '
+        'failure blocks it.', read_only=True, integer_range=(1, 1000))),
     'journal_file': ('', _descriptor(
         'Append-only journal of accepted reports, replayed at start-up so a restarted node '
         'resumes. Empty: no journal.', read_only=True)),

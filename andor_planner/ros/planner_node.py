@@ -181,6 +181,7 @@ class PlannerNode(Node):
         session = Session(loaded.graph, self._agents,
                           auto_solve_parents=self._param('auto_solve_parents'),
                           lower_leaves=self._param('lower_leaves'),
+                          failures_to_block=self._param('failures_to_block'),
                           journal_file=self._param('journal_file') or None,
                           log=self.get_logger().warning, first_revision=first_revision)
         if session.replayed:
