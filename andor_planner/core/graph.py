@@ -13,7 +13,8 @@ from typing import Optional
 
 from .graph_file import (ArcDecl, bottom_up, Cost, GraphDescription, producers_by_parent,
                          read_graph_file)
-from .problems import ERROR, GraphLoadError, Problem, WARNING
+from .problems import ERROR, GraphLoadError, Problem, quoted, WARNING
+from .reports import MAX_SCOPE_LENGTH
 
 #: Loading refuses hierarchies above these sizes (include chains can multiply instances).
 MAX_INSTANCES = 100_000
@@ -102,13 +103,20 @@ def _candidates(name: str, including_dir: str, top_dir: str) -> list[str]:
     return [os.path.normpath(os.path.join(d, n)) for d in dirs for n in names]
 
 
+def _inside(path: str, folder: str) -> bool:
+    """Whether a normalised absolute path lies in `folder` or below, by its name alone."""
+    return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
+
+
 class _Loader:
-    def __init__(self, top_path: str):
+    def __init__(self, top_path: str, allow_outside: bool = False):
         # Files are keyed by absolute path (so no file is read twice under two names) and
         # shown relative when the user gave a relative top-level path.
         self.relative = not os.path.isabs(top_path)
         self.top_path = os.path.abspath(top_path)
         self.top_dir = os.path.dirname(self.top_path)
+        self.allow_outside = allow_outside
+        self._real_top_dir = os.path.realpath(self.top_dir)
         self.problems: list[Problem] = []
         self.descs: dict[str, Optional[GraphDescription]] = {}
         # (file, arc name) -> resolved lower file
@@ -119,6 +127,15 @@ class _Loader:
         """A path as messages show it: relative to the current folder when the user gave a
         relative top-level path, else absolute."""
         return os.path.relpath(path) if self.relative else path
+
+    def within_bounds(self, path: str) -> bool:
+        """Whether a lower graph may be read from `path`: inside the top graph's folder
+        tree, by name and once symbolic links are resolved (unless outside is allowed).
+        Judged before the file is opened, so a file outside is never read."""
+        if self.allow_outside:
+            return True
+        return _inside(path, self.top_dir) and _inside(os.path.realpath(path),
+                                                       self._real_top_dir)
 
     def read_all(self) -> None:
         todo = [self.top_path]
@@ -138,18 +155,39 @@ class _Loader:
             for arc in desc.arcs:
                 if arc.lower is None:
                     continue
-                tried = _candidates(arc.lower, including_dir, self.top_dir)
-                found = next((p for p in tried if os.path.isfile(p)), None)
-                if found is None:
-                    tok = arc.lower_token
-                    self.problems.append(Problem(
-                        ERROR, self.display(path), tok.line, tok.column,
-                        f'lower-level graph {arc.lower!r} of hyper-arc {arc.name!r} not '
-                        'found; tried ' + ', '.join(self.display(p) for p in tried)
-                        + '. Put the file there or write "-" if the arc is not refined'))
-                    continue
-                self.lower_of[(path, arc.name)] = found
-                todo.append(found)
+                found = self.resolve_lower(path, arc, including_dir)
+                if found is not None:
+                    self.lower_of[(path, arc.name)] = found
+                    todo.append(found)
+
+    def resolve_lower(self, path: str, arc: ArcDecl, including_dir: str) -> Optional[str]:
+        """The file of an arc's lower graph, or None (with the problem recorded)."""
+        tried = _candidates(arc.lower, including_dir, self.top_dir)
+        allowed = [p for p in tried if self.within_bounds(p)]
+        # Anything that is there and not a folder: a pipe or a device is then refused by
+        # the reader, with the reason, rather than reported missing.
+        found = next((p for p in allowed if os.path.exists(p) and not os.path.isdir(p)),
+                     None)
+        if found is not None:
+            return found
+        tok = arc.lower_token
+        name = quoted(arc.lower)
+        if not allowed:
+            self.problems.append(Problem(
+                ERROR, self.display(path), tok.line, tok.column,
+                f'lower-level graph {name} of hyper-arc {quoted(arc.name)} is outside the '
+                f'top graph\'s folder {self.display(self.top_dir)}; lower graphs are read '
+                'only from that folder and its subfolders, so it was not read. Move it '
+                'there, or allow lower graphs outside (andor --allow-lower-outside)'))
+            return None
+        outside = len(allowed) < len(tried)
+        self.problems.append(Problem(
+            ERROR, self.display(path), tok.line, tok.column,
+            f'lower-level graph {name} of hyper-arc {quoted(arc.name)} not found; tried '
+            + ', '.join(self.display(p) for p in allowed)
+            + (' (not outside the top graph\'s folder)' if outside else '')
+            + '. Put the file there or write "-" if the arc is not refined'))
+        return None
 
     def check_includes(self) -> dict[str, int]:
         """Find self-inclusion and count instances per file (0 where unusable).
@@ -220,6 +258,53 @@ class _Loader:
                 f'the hierarchy would have more than {MAX_INSTANCES} graph instances (each '
                 'arc that names a lower graph gets its own instance); refusing to load it'))
         return count
+
+    def check_scopes(self) -> None:
+        """A scope longer than a report can name is an error, at the arc whose instance
+        first passes the limit. Lengths only, over the include DAG (acyclic by now): the
+        scopes themselves grow with the depth, and building them for a chain thousands
+        deep takes memory of the depth squared before anything could be refused."""
+        # file -> (length of the longest scope suffix below it, the arc that gives it)
+        tail: dict[str, tuple[int, Optional[ArcDecl]]] = {}
+        stack = [self.top_path]
+        while stack:
+            path = stack[-1]
+            if path in tail:
+                stack.pop()
+                continue
+            refined = [(arc, self.lower_of[(path, arc.name)]) for arc in self.descs[path].arcs
+                       if (path, arc.name) in self.lower_of]
+            pending = [lower for _, lower in refined if lower not in tail]
+            if pending:
+                stack.extend(pending)
+                continue
+            stack.pop()
+            best: tuple[int, Optional[ArcDecl]] = (0, None)
+            for arc, lower in refined:
+                length = 2 + len(arc.name) + len(self.descs[lower].name) + tail[lower][0]
+                if length > best[0]:
+                    best = (length, arc)
+            tail[path] = best
+        path = self.top_path
+        length = len(self.descs[path].name)
+        deepest = length + tail[path][0]
+        depth = 0
+        while deepest > MAX_SCOPE_LENGTH:
+            arc = tail[path][1]
+            lower = self.lower_of[(path, arc.name)]
+            length += 2 + len(arc.name) + len(self.descs[lower].name)
+            depth += 1
+            if length > MAX_SCOPE_LENGTH:
+                tok = arc.lower_token
+                self.problems.append(Problem(
+                    ERROR, self.display(path), tok.line, tok.column,
+                    f'the graph instance that hyper-arc {quoted(arc.name)} refines, {depth} '
+                    f'level(s) below the top, has a scope of {length} characters (the graph '
+                    'and arc names from the top down, joined by ":"); a report names a scope '
+                    f'in at most {MAX_SCOPE_LENGTH}, so its items could never be reported. '
+                    'Use shorter graph and arc names, or fewer levels'))
+                return
+            path = lower
 
     def check_refined_costs(self) -> None:
         best: dict[str, Optional[Cost]] = {}
@@ -362,18 +447,23 @@ def _fmt(cost: Cost) -> str:
     return str(cost if isinstance(cost, int) else float(cost))
 
 
-def load_graph(path: str) -> TaskGraph:
+def load_graph(path: str, *, allow_outside: bool = False) -> TaskGraph:
     """Load a hierarchical AND/OR graph, or raise GraphLoadError listing every problem."""
-    problems = check_graph(path)
+    problems = check_graph(path, allow_outside=allow_outside)
     errors = [p for p in problems[1] if p.is_error]
     if errors or problems[0] is None:
         raise GraphLoadError(problems[1])
     return problems[0]
 
 
-def check_graph(path: str) -> tuple[Optional[TaskGraph], list[Problem]]:
-    """Read and check every file of a hierarchy. Returns (graph or None, all problems)."""
-    loader = _Loader(path)
+def check_graph(path: str, *, allow_outside: bool = False
+                ) -> tuple[Optional[TaskGraph], list[Problem]]:
+    """Read and check every file of a hierarchy. Returns (graph or None, all problems).
+
+    Lower graphs are read only from the top graph's folder and its subfolders unless
+    `allow_outside` (a graph file naming ``../../etc/x`` must not get it read and its words
+    quoted in errors)."""
+    loader = _Loader(path, allow_outside)
     loader.read_all()
     if any(p.is_error for p in loader.problems):
         loader.check_includes()
@@ -386,6 +476,9 @@ def check_graph(path: str) -> tuple[Optional[TaskGraph], list[Problem]]:
             ERROR, loader.display(loader.top_path), 0, 0,
             f'the hierarchy would hold more than {MAX_ITEMS} nodes and hyper-arcs over all '
             'instances; refusing to load it')])
+    loader.check_scopes()
+    if any(p.is_error for p in loader.problems):
+        return None, _sorted(loader.problems)
     loader.check_refined_costs()
     graph = loader.build()
     return graph, _sorted(loader.problems)

@@ -17,7 +17,9 @@ from fractions import Fraction
 import re
 from typing import Container, Iterator, NamedTuple, Optional, Union
 
-from .problems import ERROR, Problem, WARNING
+from .file_access import FileRefused, read_regular_file
+from .problems import ERROR, Problem, quoted, WARNING
+from .reports import describe_character, MAX_NAME_LENGTH, unprintable_at
 
 Cost = Union[int, Fraction]
 
@@ -191,9 +193,10 @@ class _Parser:
         per arc rather than a cascade of nonsense.
         """
         head = self.tokens[start]
-        shown = ' '.join(t.text for t in (rest or self.tokens[start:start + 5]))
+        # The first word only, cut short: a whole line could be anything.
         self.error(head, f'expected a hyper-arc header "ARC_NAME NUM_CHILDREN PARENT COST '
-                         f'LOWER" here, found {shown!r}: {why}')
+                         f'LOWER" here, found a line starting with {quoted(head.text)}: '
+                         f'{why}')
         width = len(rest) if rest else 0
         index = start + 1
         while index < len(self.tokens):
@@ -376,8 +379,9 @@ def check_description(desc: GraphDescription, problems: list[Problem]) -> None:
         (a.token, 'hyper-arc') for a in desc.arcs]
     for token, what in named:
         if ':' in token.text:
-            error(token, f'{what} name {token.text!r} contains ":", which separates graph '
-                         'scopes; use another character such as "_"')
+            error(token, f'{what} name {quoted(token.text)} contains ":", which separates '
+                         'graph scopes; use another character such as "_"')
+        _check_reportable(token, what, error)
     first_node: dict[str, NodeDecl] = _index_by_name(desc.nodes, 'node', error)
     if desc.root not in first_node:
         error(desc.root_token, f'the root {desc.root!r} named in the header is not declared '
@@ -406,6 +410,23 @@ def check_description(desc: GraphDescription, problems: list[Problem]) -> None:
         return
     _check_unreachable(desc, first_node, warning)
     _check_shared_children(desc, first_node, warning)
+
+
+def _check_reportable(token: Token, what: str, error) -> None:
+    """A name no report could carry is an error here, not a run that cannot go on: the
+    rule is the report path's (reports.py), the place the character's own."""
+    if len(token.text) > MAX_NAME_LENGTH:
+        error(token, f'{what} name {quoted(token.text)} is {len(token.text)} characters '
+                     f'long; a report names an item in at most {MAX_NAME_LENGTH}, so it '
+                     'could never be reported: shorten it')
+        return
+    at = unprintable_at(token.text)
+    if at is not None:
+        error(Token(token.text, token.line, token.column + at),
+              f'{what} name {quoted(token.text)} contains '
+              f'{describe_character(token.text[at])}, which a report cannot carry (names '
+              'are printable, without spaces or control characters): delete the character '
+              f'or rename the {what}')
 
 
 def _index_by_name(decls, what: str, error) -> dict:
@@ -561,10 +582,31 @@ def _check_shared_children(desc: GraphDescription, nodes: dict[str, NodeDecl],
                                    'that uses it, so the other can never run')
 
 
+#: The second word of a graph file is its number of nodes. A file whose second word does
+#: not even look like a number is some other kind of file (a key, an .env, a document).
+_NUMBER_LIKE = re.compile(r'[-+]?[0-9.][0-9.eE+-]*\Z')
+
+
+def _not_a_graph_file(tokens: list[Token], path: str) -> Optional[Problem]:
+    """One error, quoting nothing, for a file that is not a graph file at all: its words
+    could be anything (secrets included), and an error goes to logs and to whoever set
+    the parameter."""
+    if len(tokens) < 2 or _NUMBER_LIKE.match(tokens[1].text):
+        return None
+    second = tokens[1]
+    return Problem(ERROR, path, second.line, second.column,
+                   'not an AND/OR graph file: a graph file starts with the header '
+                   '"GRAPH_NAME NUM_NODES ROOT_NAME", and its second word here is not a '
+                   'number of nodes (nothing of the file is quoted)')
+
+
 def parse_graph_text(text: str, path: str) -> tuple[Optional[GraphDescription], list[Problem]]:
     """Parse and check one file's text. Returns the description (None if unusable) and
     every problem found; the description must not be used when there are errors."""
     parser = _Parser(text, path)
+    foreign = _not_a_graph_file(parser.tokens, path)
+    if foreign is not None:
+        return None, [foreign]
     desc = parser.parse()
     problems = parser.problems
     if desc is not None:
@@ -575,31 +617,12 @@ def parse_graph_text(text: str, path: str) -> tuple[Optional[GraphDescription], 
 def read_graph_file(path: str, raw: Optional[dict[str, bytes]] = None
                     ) -> tuple[Optional[GraphDescription], list[Problem]]:
     """Read, parse and check one file from disk. With `raw`, the bytes read are stored
-    there under `path` (the loader hashes them)."""
-    import os
+    there under `path` (the loader hashes them). Only a regular file is read, without
+    blocking and at most MAX_FILE_BYTES of it (a pipe or a device is refused unopened)."""
     try:
-        size = os.path.getsize(path)
-        if size > MAX_FILE_BYTES:
-            return None, [Problem(ERROR, path, 0, 0, f'the file is {size} bytes, above the '
-                                                     f'limit of {MAX_FILE_BYTES} bytes for '
-                                                     'a graph file')]
-        with open(path, 'rb') as stream:
-            # Bounded: a device or pipe (/dev/zero, <(...)) reports size 0 and may not end.
-            # Read in pieces: one read of the whole limit would allocate it for every file.
-            pieces = []
-            total = 0
-            while total <= MAX_FILE_BYTES:
-                piece = stream.read(max(size + 1, 1 << 16))
-                if not piece:
-                    break
-                pieces.append(piece)
-                total += len(piece)
-            data = b''.join(pieces)
-        if len(data) > MAX_FILE_BYTES:
-            return None, [Problem(ERROR, path, 0, 0, f'the file holds more than the limit of '
-                                                     f'{MAX_FILE_BYTES} bytes for a graph file')]
-    except OSError as err:
-        return None, [Problem(ERROR, path, 0, 0, f'cannot read the file: {err.strerror}')]
+        data = read_regular_file(path, MAX_FILE_BYTES, 'a graph file')
+    except FileRefused as err:
+        return None, [Problem(ERROR, path, 0, 0, str(err))]
     if raw is not None:
         raw[path] = data
     if data.startswith(b'\xef\xbb\xbf'):

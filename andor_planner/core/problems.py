@@ -38,6 +38,12 @@ class Problem:
         }
 
 
+def quoted(text: str, limit: int = 40) -> str:
+    """A token for a message: quoted, and cut short when long (a message names the
+    offending token, never an unbounded value)."""
+    return repr(text if len(text) <= limit else text[:limit - 3] + '...')
+
+
 class AndOrError(Exception):
     """Base class of the errors the planning core raises on purpose."""
 

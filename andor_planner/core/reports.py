@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import json
+import re
+import unicodedata
 from typing import Optional, Union
 
 from .problems import ReportFormatError
@@ -17,8 +19,16 @@ from .problems import ReportFormatError
 MAX_REPORT_BYTES = 64 * 1024
 #: At most this many items in one list.
 MAX_REPORT_ITEMS = 1000
-#: Names and scopes are tokens of a graph file; nothing longer is meaningful.
+#: Names are tokens of a graph file; nothing longer is meaningful. The loader refuses
+#: longer node, arc and graph names, so every item can be named in a report.
 MAX_NAME_LENGTH = 512
+#: A scope joins the graph and arc names from the top graph down (``Top:h1:Lower:h3:Low``),
+#: so it grows with the depth of the hierarchy: 16 KiB names a scope thousands of levels
+#: deep. The loader refuses a hierarchy with a longer scope (its items could not be named).
+MAX_SCOPE_LENGTH = 16 * 1024
+#: JSON nested deeper than this is refused before it is parsed: a report is two levels
+#: deep, a journal line three, and the parser recurses once per level.
+MAX_JSON_NESTING = 32
 
 _KEYS = ('name', 'graph', 'agent')
 
@@ -32,19 +42,60 @@ class ReportRequest:
     agent: Optional[str] = None
 
 
-def _check_token(value: object, key: str, where: str) -> str:
+def unprintable_at(value: str) -> Optional[int]:
+    """Where a name holds its first whitespace or control character (a zero-width space,
+    a tab, ...), or None: the rule of every name a report carries, which the loader also
+    applies to every name of a graph file."""
+    # Every whitespace character but the plain space is unprintable (str.isprintable).
+    if value.isprintable() and ' ' not in value:
+        return None
+    return next(i for i, c in enumerate(value) if c == ' ' or not c.isprintable())
+
+
+def describe_character(char: str) -> str:
+    """A character for a message: its code point and Unicode name (U+200B ZERO WIDTH
+    SPACE), never the character itself (it may not show)."""
+    name = unicodedata.name(char, '')
+    if not name and unicodedata.category(char) == 'Cc':
+        name = 'a control character'
+    return f'U+{ord(char):04X}' + (f' ({name})' if name else '')
+
+
+def _check_token(value: object, key: str, where: str, limit: int = MAX_NAME_LENGTH) -> str:
     if not isinstance(value, str):
         raise ReportFormatError(f'{where}: "{key}" must be a string, not '
                                 f'{type(value).__name__}')
     if not value:
         raise ReportFormatError(f'{where}: "{key}" is empty')
-    if len(value) > MAX_NAME_LENGTH:
+    if len(value) > limit:
         raise ReportFormatError(f'{where}: "{key}" is {len(value)} characters long (limit '
-                                f'{MAX_NAME_LENGTH})')
-    if any(c.isspace() for c in value) or not value.isprintable():
+                                f'{limit})')
+    if unprintable_at(value) is not None:
         raise ReportFormatError(f'{where}: "{key}" {_short(value)} contains whitespace or '
                                 'control characters; graph names never do')
     return value
+
+
+#: A JSON string (skipped whole: brackets inside it are text), or a bracket.
+_JSON_STRUCTURE = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"?|[\[\]{}]')
+
+
+def nesting_exceeds(text: str, limit: int = MAX_JSON_NESTING) -> bool:
+    """Whether JSON text nests arrays and objects more than `limit` deep: a scan before
+    parsing, as json.loads recurses once per level (deep input would end in a
+    RecursionError, or in a stack overflow where the stack is smaller)."""
+    if text.count('[') + text.count('{') <= limit:
+        return False        # the common case, without a scan
+    depth = 0
+    for match in _JSON_STRUCTURE.finditer(text):
+        bracket = match.group()
+        if bracket in ('[', '{'):
+            depth += 1
+            if depth > limit:
+                return True
+        elif bracket in (']', '}'):
+            depth -= 1
+    return False
 
 
 def _short(text: str) -> str:
@@ -66,7 +117,8 @@ def _item(value: object, where: str) -> ReportRequest:
         graph = value.get('graph')
         agent = value.get('agent')
         return ReportRequest(name,
-                             None if graph is None else _check_token(graph, 'graph', where),
+                             None if graph is None else _check_token(graph, 'graph', where,
+                                                                     MAX_SCOPE_LENGTH),
                              None if agent is None else _check_token(agent, 'agent', where))
     raise ReportFormatError(f'{where}: expected a name or an object {{"name": ..., '
                             f'"graph": ...}}, not {type(value).__name__}')
@@ -91,6 +143,9 @@ def parse_report(payload: Union[str, bytes]) -> list[ReportRequest]:
                                 'or a list of them')
     if text[0] not in '[{"':
         return [ReportRequest(_check_token(text, 'name', 'report'))]
+    if nesting_exceeds(text):
+        raise ReportFormatError(f'report JSON is nested too deeply (more than '
+                                f'{MAX_JSON_NESTING} levels)')
     try:
         value = json.loads(text)
     except RecursionError:
