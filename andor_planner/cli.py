@@ -16,11 +16,11 @@ from .core.agents import AgentConfig, AgentsFileError, load_agents_file
 from .core.documents import cost_json, dumps, item_json, plan_document
 from .core.dot import to_dot
 from .core.generate import write_table
-from .core.graph import check_graph, TaskGraph
-from .core.journal import read_journal
+from .core.graph import check_graph, load_graph, TaskGraph
+from .core.journal import GraphRef, read_journal, replay
 from .core.planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Planner
 from .core.problems import AndOrError, JournalError
-from .core.session import replay, Session
+from .core.session import Session
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -35,8 +35,8 @@ def _fmt(cost) -> str:
         value)
 
 
-def _load(path: str, quiet: bool = False) -> TaskGraph:
-    graph, problems = check_graph(path)
+def _load(path: str, quiet: bool = False, allow_outside: bool = False) -> TaskGraph:
+    graph, problems = check_graph(path, allow_outside=allow_outside)
     errors = [p for p in problems if p.is_error]
     if errors or graph is None:
         for p in problems:
@@ -61,7 +61,7 @@ def _agents(args) -> AgentConfig:
 
 
 def _planner(args, quiet: bool = False) -> Planner:
-    graph = _load(args.file, quiet)
+    graph = _load(args.file, quiet, args.allow_lower_outside)
     return Planner(graph, _agents(args), auto_solve_parents=args.auto_solve_parents,
                    lower_leaves=args.lower_leaves)
 
@@ -71,7 +71,7 @@ def cmd_validate(args) -> int:
     everything = []
     failed = False
     for path in args.files:
-        graph, problems = check_graph(path)
+        graph, problems = check_graph(path, allow_outside=args.allow_lower_outside)
         everything.extend(problems)
         errors = sum(p.is_error for p in problems)
         warnings = len(problems) - errors
@@ -160,14 +160,17 @@ def _choose(policy: str, feasible: list, rng: random.Random):
 
 
 def cmd_simulate(args) -> int:
-    graph = _load(args.file, quiet=args.json)
-    session = Session(graph, _agents(args), auto_solve_parents=args.auto_solve_parents,
+    session = Session(_load(args.file, quiet=args.json, allow_outside=args.allow_lower_outside),
+                      _agents(args), auto_solve_parents=args.auto_solve_parents,
                       lower_leaves=args.lower_leaves, journal_file=args.journal,
-                      log=lambda message: print(message, file=sys.stderr))
+                      log=lambda message: print(message, file=sys.stderr),
+                      graph_loader=lambda path: load_graph(
+                          path, allow_outside=args.allow_lower_outside))
     if session.journal_error:
         session.close()
         raise _Failure(f'{session.journal_error}; fix the path or leave out --journal')
-    planner = session.planner
+    # The journal may have resumed the run on the graph it had switched to.
+    graph, planner = session.graph, session.planner
     rng = random.Random(args.seed)
     step = 0
     limit = 4 * (len(graph.nodes) + len(graph.arcs)) + 10
@@ -212,18 +215,23 @@ def cmd_replay(args) -> int:
         raise _Failure(f'{args.journal}: empty or missing journal')
     for warning in contents.warnings:
         print(warning, file=sys.stderr)
-    graph_file = args.graph or contents.header.graph_file
+    # The graph the run is on: the header's, or the last run-time switch's.
+    graph_file = args.graph or contents.graph.file
     if not graph_file:
         raise _Failure('the journal does not name its graph file; pass --graph FILE')
-    graph = _load(graph_file, quiet=True)
-    if graph.content_hash != contents.header.graph_hash:
-        raise _Failure(f'{args.journal} was written for another version of the graph '
-                       f'(hash {contents.header.graph_hash[:12]}, {graph_file} has '
-                       f'{graph.content_hash[:12]})')
-    planner = Planner(graph, _agents(args),
-                      auto_solve_parents=contents.header.auto_solve_parents,
-                      lower_leaves=contents.header.lower_leaves)
-    applied = replay(planner, contents.entries, lambda m: print(m, file=sys.stderr))
+    graph = _load(graph_file, quiet=True, allow_outside=args.allow_lower_outside)
+    options = contents.header.options
+    reason = contents.mismatch(GraphRef.of(graph), options)
+    if reason is not None:
+        raise _Failure(f'{args.journal} {reason}')
+    # The agents the journal recorded, unless the command line names others.
+    if args.agents_file or args.human_suffix is not None or contents.header.agents is None:
+        agents = _agents(args)
+    else:
+        agents = contents.header.agents
+    planner = Planner(graph, agents, auto_solve_parents=options.auto_solve_parents,
+                      lower_leaves=options.lower_leaves)
+    applied = replay(planner, contents.run_entries, lambda m: print(m, file=sys.stderr))
     doc = plan_document(planner)
     doc['journal_entries'] = applied
     if args.json:
@@ -276,8 +284,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--version', action='version', version=f'andor {__version__}')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
 
+    def allow_outside(p: argparse.ArgumentParser) -> None:
+        p.add_argument('--allow-lower-outside', action='store_true',
+                       help='read lower-level graphs from outside the top graph\'s folder '
+                       '(by default only that folder and its subfolders are read)')
+
     def planner_options(p: argparse.ArgumentParser) -> None:
         p.add_argument('file', metavar='FILE', help='top-level graph file')
+        allow_outside(p)
         p.add_argument('--agents-file', metavar='YAML', help='assign arcs to agents')
         p.add_argument('--human-suffix', metavar='SUFFIX', default=None,
                        help='arcs whose name ends in this are the human\'s (default _human)')
@@ -292,6 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description='Check graph files and every lower-level file they name. '
                        'Prints every problem with file:line:column; exit 1 on errors.')
     p.add_argument('files', nargs='+', metavar='FILE')
+    allow_outside(p)
     p.add_argument('--json', action='store_true', help='print the problems as a JSON list')
     p.set_defaults(run=cmd_validate)
 
@@ -313,7 +328,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='cheapest: least cost, nodes before arcs on ties, then file order; '
                    'random: any feasible item')
     p.add_argument('--seed', type=int, default=0, help='seed of the random policy')
-    p.add_argument('--journal', metavar='FILE', help='journal the run (resumes if it exists)')
+    p.add_argument('--journal', metavar='FILE', help='journal the run (resumes if it is a '
+                   'journal of this graph; any other file there is moved aside untouched)')
     p.add_argument('--json', action='store_true', help='one JSON object per step, then a '
                    'summary line')
     p.set_defaults(run=cmd_simulate)
@@ -322,8 +338,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('journal', metavar='JOURNAL')
     p.add_argument('--graph', metavar='FILE', help='graph file (default: the one the '
                    'journal names)')
-    p.add_argument('--agents-file', metavar='YAML')
+    p.add_argument('--agents-file', metavar='YAML', help='agents (default: the ones the '
+                   'journal recorded)')
     p.add_argument('--human-suffix', metavar='SUFFIX', default=None)
+    allow_outside(p)
     p.add_argument('--json', action='store_true')
     p.set_defaults(run=cmd_replay)
 

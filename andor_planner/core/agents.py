@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 import re
 from typing import Optional
 
+from .file_access import FileRefused, read_regular_file
 from .graph import TaskGraph
-from .problems import AndOrError
+from .problems import AndOrError, quoted
 
 _AGENT_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*\Z')
 
@@ -63,10 +64,16 @@ class AgentConfig:
         return [k for k in self.assign if k not in known]
 
 
+def _shown(value: object) -> str:
+    """A value of the file for a message: a short string quoted, anything else by its type
+    (never the repr of a value that may be huge)."""
+    return quoted(value) if isinstance(value, str) else f'(a {type(value).__name__})'
+
+
 def _check_agent(name: object, where: str) -> str:
     if not isinstance(name, str) or not _AGENT_NAME.match(name):
-        raise AgentsFileError(f'{where}: agent name {name!r} must start with a letter and '
-                              'hold only letters, digits and "_" (it names a ROS topic)')
+        raise AgentsFileError(f'{where}: agent name {_shown(name)} must start with a letter '
+                              'and hold only letters, digits and "_" (it names a ROS topic)')
     return name
 
 
@@ -79,9 +86,12 @@ def agent_config_from_dict(data: object, where: str = 'agents file',
     if not isinstance(data, dict):
         raise AgentsFileError(f'{where}: expected a mapping with keys agents, default, '
                               'human, human_suffix, assign')
-    unknown = set(data) - {'agents', 'default', 'human', 'human_suffix', 'assign'}
+    unknown = [key for key in data
+               if key not in ('agents', 'default', 'human', 'human_suffix', 'assign')]
     if unknown:
-        raise AgentsFileError(f'{where}: unknown key(s) {sorted(unknown)}; allowed: agents, '
+        shown = ', '.join(_shown(key) for key in unknown[:5]) + (
+            f' and {len(unknown) - 5} more' if len(unknown) > 5 else '')
+        raise AgentsFileError(f'{where}: unknown key(s) {shown}; allowed: agents, '
                               'default, human, human_suffix, assign')
     agents = data.get('agents', [])
     if not isinstance(agents, list):
@@ -90,7 +100,8 @@ def agent_config_from_dict(data: object, where: str = 'agents file',
     assign = data.get('assign', {}) or {}
     if not isinstance(assign, dict):
         raise AgentsFileError(f'{where}: "assign" must map arc names to agent names')
-    assign = {str(k): _check_agent(v, f'{where}: assign {k!r}') for k, v in assign.items()}
+    assign = {str(k): _check_agent(v, f'{where}: assign {_shown(k)}')
+              for k, v in assign.items()}
     suffix = human_suffix if human_suffix is not None else data.get('human_suffix', '_human')
     if not isinstance(suffix, str):
         raise AgentsFileError(f'{where}: "human_suffix" must be a string')
@@ -111,19 +122,60 @@ def agent_config_from_dict(data: object, where: str = 'agents file',
     if agents:
         missing = [a for a in config.agents if a not in agents]
         if missing:
-            raise AgentsFileError(f'{where}: agent(s) {missing} are used but not listed '
-                                  f'under "agents" {agents}')
+            raise AgentsFileError(f'{where}: agent(s) {", ".join(missing[:5])} are used '
+                                  'but not listed under "agents"')
     return config
 
 
-def load_agents_file(path: str, **overrides) -> AgentConfig:
-    """Read an agents YAML file."""
+#: Agents files above this size are refused unread (one that assigns every arc of a
+#: 10 000-arc graph by scoped name is about 600 KiB).
+MAX_AGENTS_FILE_BYTES = 1024 * 1024
+
+
+def _yaml_without_aliases():
+    """A safe YAML loader that refuses aliases (``*name``): nine nested aliases expand to
+    10^9 values (a "billion laughs"), which safe_load builds, and an agents file has no
+    use for them. Imported here: the core loads PyYAML only when a file is read."""
     import yaml
+
+    class Loader(yaml.SafeLoader):
+        def compose_node(self, parent, index):
+            if self.check_event(yaml.AliasEvent):
+                event = self.peek_event()
+                raise yaml.composer.ComposerError(
+                    None, None, 'an alias (*name) is not allowed in an agents file; write '
+                    'the value out', event.start_mark)
+            return super().compose_node(parent, index)
+    return yaml, Loader
+
+
+def load_agents_file(path: str, **overrides) -> AgentConfig:
+    """Read an agents YAML file: a regular file of at most MAX_AGENTS_FILE_BYTES, UTF-8,
+    without aliases. Raises AgentsFileError; its message never quotes the file's text."""
     try:
-        with open(path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
-    except OSError as err:
-        raise AgentsFileError(f'{path}: cannot read the agents file: {err.strerror}') from None
-    except yaml.YAMLError as err:
-        raise AgentsFileError(f'{path}: not valid YAML: {err}') from None
-    return agent_config_from_dict(data, path, **overrides)
+        data = read_regular_file(path, MAX_AGENTS_FILE_BYTES, 'an agents file')
+    except FileRefused as err:
+        raise AgentsFileError(f'{path}: {err}') from None
+    if data.startswith(b'\xef\xbb\xbf'):
+        data = data[3:]
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError as err:
+        line = data[:err.start].count(b'\n') + 1
+        column = err.start - (data.rfind(b'\n', 0, err.start) + 1) + 1
+        raise AgentsFileError(f'{path}:{line}:{column}: the agents file is not UTF-8 text '
+                              f'(byte 0x{data[err.start]:02x})') from None
+    yaml, loader = _yaml_without_aliases()
+    try:
+        parsed = yaml.load(text, Loader=loader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.MarkedYAMLError as err:
+        # The problem and its place, not PyYAML's excerpt of the line (the file's text).
+        mark = err.problem_mark or err.context_mark
+        where = f'{path}:{mark.line + 1}:{mark.column + 1}' if mark else path
+        raise AgentsFileError(f'{where}: not valid YAML: {err.problem or err.context}'
+                              ) from None
+    except yaml.YAMLError:
+        raise AgentsFileError(f'{path}: not valid YAML') from None
+    except RecursionError:
+        raise AgentsFileError(f'{path}: the YAML is nested too deeply') from None
+    return agent_config_from_dict(parsed, path, **overrides)

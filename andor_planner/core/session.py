@@ -1,31 +1,41 @@
 """A planning session: the single entry point for reports, whichever face they come from.
 
 The ROS node, the command line and the tests all go through `Session.submit` (reports),
-`Session.undo` and `Session.reset`. With a journal, every accepted change is on disk before
-the call returns, and a new session on the same journal resumes where the last one was.
+`Session.undo` and `Session.reset` (and `Session.switch_graph` for a run-time graph switch).
+With a journal, every accepted change is on disk before the call returns, and a new session
+on the same journal resumes where the last one was, on the graph it was on. The journal is
+held for the session's life: a second session on it is refused (JournalLocked).
 """
 from __future__ import annotations
 
-import json
-import os
 from typing import Callable, Optional, Sequence, Union
 
 from .agents import AgentConfig
-from .graph import TaskGraph
-from .journal import (JournalDamaged, JournalHeader, JournalWriter, move_aside,
-                      read_journal)
-from .planner import HYPERARC, NODE, Outcome, Planner
-from .problems import JournalError, ReportFormatError
+from .graph import load_graph, TaskGraph
+from .journal import (agents_difference, Entry, GraphEntry, GraphRef, JournalContents,
+                      JournalDamaged, JournalFile, JournalHeader, JournalLocked,
+                      PlannerOptions, replay, ReportEntry, ResetEntry, UndoEntry)
+from .outcomes import Outcome, Rejection, RejectionCode
+from .planner import Planner
+from .problems import AndOrError, JournalError, ReportFormatError
 from .reports import parse_report, ReportRequest
+
+#: `replay` lives in journal.py; it is named here too for the callers that import it here.
+__all__ = ['replay', 'Session']
 
 
 class Session:
-    """One loaded graph, its planner state, and (optionally) its journal."""
+    """One loaded graph, its planner state, and (optionally) its journal.
+
+    `graph_loader` loads a graph file the journal names (a restart after a run-time switch
+    resumes on the graph switched to); it defaults to `load_graph`.
+    """
 
     def __init__(self, graph: TaskGraph, agents: Optional[AgentConfig] = None, *,
                  auto_solve_parents: bool = False, lower_leaves: str = 'auto',
                  journal_file: Optional[str] = None,
-                 log: Optional[Callable[[str], None]] = None):
+                 log: Optional[Callable[[str], None]] = None,
+                 graph_loader: Optional[Callable[[str], TaskGraph]] = None):
         self.planner = Planner(graph, agents, auto_solve_parents=auto_solve_parents,
                                lower_leaves=lower_leaves)
         self.graph = graph
@@ -33,17 +43,24 @@ class Session:
         self.journal_error: Optional[str] = None
         self.replayed = 0
         self._log = log or (lambda message: None)
-        self._journal: Optional[JournalWriter] = None
+        self._load_graph = graph_loader or load_graph
+        self._journal: Optional[JournalFile] = None
+        self._started_with = GraphRef.of(graph)
+        self._segment = 1
         self._closed = False
         self._sync_each = True          # false inside submit_all: one fsync for the batch
         if self.journal_file:
             self._open_journal()
 
     @property
+    def options(self) -> PlannerOptions:
+        return PlannerOptions(self.planner.auto_solve_parents, self.planner.lower_leaves)
+
+    @property
     def header(self) -> JournalHeader:
-        return JournalHeader(self.graph.content_hash, self.graph.top.scope,
-                             self.planner.auto_solve_parents, self.planner.lower_leaves,
-                             os.path.abspath(self.graph.path))
+        """The header of this session's journal segment."""
+        return JournalHeader(GraphRef.of(self.graph), self.options, self.planner.agents,
+                             self._started_with, self._segment)
 
     # ------------------------------------------------------------------------------------
     def submit(self, kind: str, payload: Union[str, bytes]) -> list[Outcome]:
@@ -96,9 +113,8 @@ class Session:
             return Outcome(False, kind, name, scope, 'refused: the journal cannot be '
                            f'written ({self.journal_error}); progress would be lost', agent)
         outcome = self.planner.report(kind, name, scope, agent)
-        if outcome.accepted and not self._record({
-                'op': 'report', 'kind': kind, 'graph': outcome.scope, 'name': name,
-                'agent': agent}):
+        if outcome.accepted and not self._record(ReportEntry(kind, name, outcome.scope,
+                                                             agent)):
             self.planner.undo(withdraw=True)
             return _refused(outcome, self.journal_error)
         return outcome
@@ -112,7 +128,7 @@ class Session:
         if not self.planner.history:
             return self.planner.undo()
         last = self.planner.history[-1]
-        if not self._record({'op': 'undo'}):
+        if not self._record(UndoEntry()):
             return Outcome(False, 'undo', last.name, last.scope, 'refused: the journal '
                            f'cannot be written ({self.journal_error})')
         return self.planner.undo()
@@ -123,11 +139,38 @@ class Session:
         if self.journal_error:
             return Outcome(False, 'reset', '', None, 'refused: the journal cannot be written '
                            f'({self.journal_error})')
-        if not self._record({'op': 'reset'}):
+        if not self._record(ResetEntry()):
             return Outcome(False, 'reset', '', None, 'refused: the journal cannot be written '
                            f'({self.journal_error})')
         self.planner.reset()
+        self._new_segment()
         return Outcome(True, 'reset', '', None, 'back to the initial state')
+
+    def switch_graph(self, graph: TaskGraph) -> Outcome:
+        """Start over on another graph (a run-time switch), with the same agents and
+        options. With a journal, the switch is an entry, on disk before this returns, and
+        the journal goes on in a new segment headed by the new graph: a restart resumes on
+        it, also with the old graph on its command line. Refused (nothing changes) when
+        the session is closed or its journal cannot be written."""
+        action, name = 'graph', graph.path
+        if self.closed:
+            return Outcome.rejected(action, name, None, Rejection(
+                RejectionCode.SESSION_CLOSED, 'refused: the session is closed'))
+        if self.journal_error:
+            return Outcome.rejected(action, name, None, Rejection(
+                RejectionCode.JOURNAL_ERROR, 'refused: the journal cannot be written '
+                f'({self.journal_error})'))
+        planner = Planner(graph, self.planner.agents,
+                          auto_solve_parents=self.planner.auto_solve_parents,
+                          lower_leaves=self.planner.lower_leaves)
+        if not self._record(GraphEntry(GraphRef.of(graph))):
+            return Outcome.rejected(action, name, None, Rejection(
+                RejectionCode.JOURNAL_ERROR, 'refused: the journal cannot be written '
+                f'({self.journal_error})'))
+        self.graph, self.planner, self.replayed = graph, planner, 0
+        self._new_segment()
+        return Outcome(True, action, name, graph.top.scope,
+                       f'switched to graph {graph.top.scope} ({graph.path}), from its start')
 
     @property
     def closed(self) -> bool:
@@ -141,7 +184,7 @@ class Session:
             self._journal = None
 
     # ------------------------------------------------------------------------------------
-    def _record(self, entry: dict) -> bool:
+    def _record(self, entry: Entry) -> bool:
         if self._journal is None:
             return True
         try:
@@ -155,71 +198,94 @@ class Session:
         self.journal_error = str(err)
         self._log(f'journal: {err}')
 
-    def _open_journal(self) -> None:
-        """Resume from the journal; when it cannot be written, every change is refused."""
+    def _new_segment(self) -> None:
+        """After a reset or a switch (their entry on disk): the journal goes on in a new
+        segment, so a restart replays only what follows. Best effort: if the new file
+        cannot be made, the journal goes on in the old one, which replays the same."""
+        if self._journal is None:
+            return
         try:
-            self._journal = self._resume(self.journal_file)
+            written, _ = self._journal.start_segment(
+                JournalHeader(GraphRef.of(self.graph), self.options, self.planner.agents,
+                              self._started_with, self._segment + 1))
+            self._segment = written.segment
+        except JournalError as err:
+            self._log(f'journal: {err}; the journal goes on in one file (a restart '
+                      'replays it from its start)')
+
+    def _open_journal(self) -> None:
+        """Resume from the journal; when it cannot be written, every change is refused.
+        Raises JournalLocked when another planner holds it."""
+        try:
+            self._journal = JournalFile(self.journal_file)
+            self._resume(self._journal)
+        except JournalLocked:
+            self.close()
+            raise
         except JournalError as err:
             self.journal_error = str(err)
             self._log(f'journal: {err}')
 
-    def _resume(self, path: str) -> JournalWriter:
-        """Replay the journal at `path` (one that must not be replayed is moved aside
-        first) and return its writer, positioned after the last whole entry."""
+    def _resume(self, journal: JournalFile) -> None:
+        """Replay the journal (one that must not be replayed is moved aside first) and
+        position it after its last whole entry."""
         try:
-            contents = read_journal(path)
+            contents = journal.read()
         except JournalDamaged as err:
-            aside = move_aside(path, 'damaged')
-            self._log(f'journal: {err}; moved it to {aside} and started fresh')
-            return JournalWriter(path, self.header, fresh=True)
+            self._start_fresh(journal, err.aside_as, str(err))
+            return
         for warning in contents.warnings:
             self._log(f'journal: {warning}')
-        if contents.header is None:          # no file yet, or nothing whole in it
-            return JournalWriter(path, self.header, fresh=True)
-        if contents.header != self.header:
-            aside = move_aside(path, 'foreign')
-            self._log(f'journal: {path} was written for another graph or other options '
-                      f'(graph {contents.header.graph}, hash '
-                      f'{contents.header.graph_hash[:12]}); moved it to {aside} and '
-                      'started fresh')
-            return JournalWriter(path, self.header, fresh=True)
-        self.replayed = replay(self.planner, contents.entries, self._log)
-        return JournalWriter(path, self.header, truncate_at=contents.torn_at)
+        if contents.header is None:          # no file yet, or an empty one
+            journal.start(self.header)
+            return
+        graph = self._graph_to_resume_on(contents)
+        reason = contents.mismatch(GraphRef.of(graph), self.options)
+        if reason is not None:
+            self._start_fresh(journal, 'foreign', f'{journal.path} {reason}')
+            return
+        if graph is not self.graph:
+            self._log(f'journal: resuming on graph {graph.top.scope} ({graph.path}), which '
+                      'the run had switched to, not on the graph it was started with '
+                      f'({self.graph.path})')
+            self.graph = graph
+            self.planner = Planner(graph, self.planner.agents,
+                                   auto_solve_parents=self.planner.auto_solve_parents,
+                                   lower_leaves=self.planner.lower_leaves)
+        header = contents.header
+        self._started_with, self._segment = header.started_with, header.segment
+        changed = header.agents and agents_difference(header.agents, self.planner.agents)
+        if changed:
+            self._log(f'journal: the agents have changed since the journal was written '
+                      f'({changed}); its reports are replayed as they were')
+        self.replayed = replay(self.planner, contents.run_entries, self._log)
+        journal.resume_after(contents)
 
+    def _graph_to_resume_on(self, contents: JournalContents) -> TaskGraph:
+        """This session's graph, or the one the run had switched to at run time when the
+        journal says it was started with this session's graph (and that file is still the
+        graph it was)."""
+        current = contents.graph
+        if current.hash == self.graph.content_hash:
+            return self.graph
+        if contents.header.started_with.hash != self.graph.content_hash or not current.file:
+            return self.graph                # another run's journal: mismatch says so
+        try:
+            graph = self._load_graph(current.file)
+        except AndOrError as err:
+            self._log(f'journal: the run had switched to graph {current.file}, which does '
+                      f'not load now ({str(err).splitlines()[0]})')
+            return self.graph
+        if graph.content_hash != current.hash:
+            self._log(f'journal: the run had switched to graph {current.file}, which has '
+                      'changed since')
+            return self.graph
+        return graph
 
-def replay(planner: Planner, entries, log: Callable[[str], None]) -> int:
-    """Apply journal entries through the same calls as live reports; return how many."""
-    applied = 0
-    for number, entry in enumerate(entries, start=2):
-        op = entry.get('op')
-        if op == 'report' and entry.get('kind') in (NODE, HYPERARC):
-            name, scope, agent = (entry.get(key) for key in ('name', 'graph', 'agent'))
-            # A hand-edited line can hold anything JSON can; the planner takes strings.
-            if not isinstance(name, str) or not all(
-                    value is None or isinstance(value, str) for value in (scope, agent)):
-                log(f'journal line {number}: {_excerpt(json.dumps(entry))} has a name, graph '
-                    'or agent that is not a string; skipped')
-                continue
-            if agent is not None and agent not in planner.agents.agents:
-                # Who did it is a record, not part of the state: an agent that left the
-                # agents file since must not make the state diverge from what was accepted.
-                log(f'journal line {number}: agent {agent!r} is no longer known; the report '
-                    'is replayed without it')
-                agent = None
-            outcome = planner.report(entry['kind'], name, scope, agent)
-            if not outcome.accepted:
-                log(f'journal line {number}: {entry.get("kind")} {entry.get("name")} was '
-                    f'not accepted on replay ({outcome.reason}); skipped')
-                continue
-        elif op == 'undo':
-            planner.undo()
-        elif op == 'reset':
-            planner.reset()
-        else:
-            log(f'journal line {number}: unknown entry {entry!r}; skipped')
-            continue
-        applied += 1
-    return applied
+    def _start_fresh(self, journal: JournalFile, why: str, message: str) -> None:
+        aside = journal.move_aside(why)
+        self._log(f'journal: {message}; moved it to {aside} and started fresh')
+        journal.start(self.header)
 
 
 def _refused(outcome: Outcome, journal_error: Optional[str]) -> Outcome:

@@ -152,7 +152,7 @@ def test_journal_and_replay_agree(tmp_path, flat1):
     out = andor('simulate', flat1, '--journal', str(journal), '--json')
     assert out.returncode == 0
     lines = journal.read_text().splitlines()
-    assert json.loads(lines[0])['schema'] == 'andor_planner/journal/1'
+    assert json.loads(lines[0])['schema'] == 'andor_planner/journal/2'
     assert len(lines) == 1 + 8
     state = json.loads(andor('replay', str(journal), '--json').stdout)
     assert state['solved'] is True
