@@ -125,8 +125,7 @@ def test_a_named_pipe_as_journal_is_refused_without_blocking(tmp_path, one_leg):
 
 # ----------------------------------------------------------------------------------------
 # 2. one planner per journal
-def test_a_second_session_on_a_held_journal_is_refused_and_changes_nothing(tmp_path,
-                                                                          one_leg):
+def test_a_second_session_on_a_held_journal_is_refused(tmp_path, one_leg):
     journal = tmp_path / 'run.journal'
     first = Session(one_leg, journal_file=str(journal))
     report_all(first, START[:2])
@@ -304,8 +303,7 @@ def test_a_refused_switch_changes_nothing(tmp_path, one_leg):
     assert journal.read_bytes() == on_disk
 
 
-def test_the_header_records_the_agents_and_a_restart_says_when_they_changed(tmp_path,
-                                                                           one_leg):
+def test_the_header_records_the_agents_a_restart_says_they_changed(tmp_path, one_leg):
     journal = tmp_path / 'run.journal'
     arms = AgentConfig(default='left', human='human', extra_agents=('left', 'right', 'human'),
                        assign={'h1': 'right'})
