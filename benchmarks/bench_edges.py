@@ -11,8 +11,10 @@ size) are its own:
 * include chain: ``L0.txt`` refined by ``L1.txt`` ... ``L<depth-1>.txt``, one arc each;
   ``check_graph`` on the top file (loaded, or refused with the reason).
 * journal replay: a journal of ``entries`` entries (reports of the cheapest item of a
-  100-leg flat table, played to the end, then undone step by step, again and again), written
-  through `Session`; then the start-up of a new `Session` on it (read, check, replay).
+  flat table of ``legs`` legs, then of 2 legs, played to the end, then undone step by step,
+  again and again), written through `Session`; then the start-up of a new `Session` on it
+  (read, check, replay). Then the same with a reset every 1000 entries: each reset starts a
+  new segment, so the start-up replays only the last.
 * agents alias bomb: a YAML agents file of nine nested aliases (10^9 nodes once expanded),
   read by `load_agents_file` (time limit 60 s, memory limit 2 GiB).
 """
@@ -49,14 +51,17 @@ def child_chain(top: str) -> dict:
             'first_error': str(errors[0])[:160] if errors else ''}
 
 
-def write_journal(folder: str, entries: int) -> tuple[str, str]:
+def write_journal(folder: str, entries: int, legs: int, reset_every: int = 0
+                  ) -> tuple[str, str]:
+    """A journal of `entries` entries on a flat table of `legs` legs: the cheapest play in
+    one batch (one fsync), undone step by step, again and again; with `reset_every`, a
+    reset (which ends a segment) after about that many entries."""
     from andor_planner.core.generate import write_table
     from andor_planner.core.graph import load_graph
     from andor_planner.core.planner import Planner
     from andor_planner.core.session import Session
-    top = write_table(os.path.join(folder, 'table'), 100)
+    top = write_table(os.path.join(folder, 'table'), legs)
     graph = load_graph(top)
-    # One play of the table, cheapest first (what a client does), computed once.
     scratch = Planner(graph)
     play = []
     while not scratch.solved:
@@ -66,15 +71,21 @@ def write_journal(folder: str, entries: int) -> tuple[str, str]:
         play.append((item.kind, json.dumps({'name': item.name, 'graph': item.scope})))
     journal = os.path.join(folder, 'run.journal')
     session = Session(graph, journal_file=journal)
-    written = 0
+    written = since_reset = 0
     while written < entries:
-        # The play in one batch (one fsync), then undone step by step to its start.
         batch = play[:entries - written]
         assert all(o.accepted for outcomes in session.submit_all(batch) for o in outcomes)
         written += len(batch)
+        since_reset += len(batch)
+        if reset_every and since_reset >= reset_every and written < entries:
+            assert session.reset().accepted
+            written += 1
+            since_reset = 0
+            continue
         for _ in range(min(len(batch), entries - written)):
             assert session.undo().accepted
             written += 1
+            since_reset += 1
     session.close()
     return top, journal
 
@@ -144,6 +155,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--depth', type=int, default=20_000)
     parser.add_argument('--entries', type=int, default=100_000)
+    parser.add_argument('--legs', type=int, default=100, help='flat table of the journal')
     parser.add_argument('--only', choices=('bomb', 'chain', 'replay'))
     args = parser.parse_args()
     print(f'python {sys.version.split()[0]}, {os.cpu_count()} cpus, {os.uname().machine}')
@@ -154,14 +166,17 @@ def main() -> None:
                 stream.write(ALIAS_BOMB)
             run_child('agents file alias bomb', 'bomb', bomb, timeout=60)
         if args.only in (None, 'replay'):
-            folder = os.path.join(tmp, 'journal')
-            os.mkdir(folder)
-            start = time.perf_counter()
-            top, journal = write_journal(folder, args.entries)
-            print(f'journal of {args.entries} entries written in '
-                  f'{time.perf_counter() - start:.1f} s ({os.path.getsize(journal)} bytes)',
-                  flush=True)
-            run_child(f'journal replay, {args.entries} entries', 'replay', top, journal)
+            for legs, reset_every in ((args.legs, 0), (2, 0), (args.legs, 1000)):
+                folder = os.path.join(tmp, f'journal{legs}-{reset_every}')
+                os.mkdir(folder)
+                start = time.perf_counter()
+                top, journal = write_journal(folder, args.entries, legs, reset_every)
+                label = (f'journal of {args.entries} entries, flat table of {legs} legs'
+                         + (f', a reset every {reset_every}' if reset_every else ''))
+                print(f'{label}: written in {time.perf_counter() - start:.1f} s, '
+                      f'{os.path.getsize(journal)} bytes in the current segment',
+                      flush=True)
+                run_child('  start-up (read, check, replay)', 'replay', top, journal)
         if args.only in (None, 'chain'):
             folder = os.path.join(tmp, 'chain')
             os.mkdir(folder)

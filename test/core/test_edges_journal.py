@@ -319,3 +319,44 @@ def test_the_header_records_the_agents_a_restart_says_they_changed(tmp_path, one
     assert changed.replayed == 1
     assert len(logs) == 1 and 'the agents have changed' in logs[0] and 'left' in logs[0]
     changed.close()
+
+
+# ----------------------------------------------------------------------------------------
+# 7. words, and a session that still starts
+def journal_with(tmp_path, graph, tail: bytes = b'', header=None) -> tuple:
+    journal = tmp_path / 'run.journal'
+    session = Session(graph, journal_file=str(journal))
+    report_all(session, START[:1])
+    session.close()
+    lines = journal.read_bytes().split(b'\n', 1)
+    head = lines[0] if header is None else json.dumps(header(json.loads(lines[0]))).encode()
+    journal.write_bytes(head + b'\n' + lines[1] + tail)
+    return journal, journal.read_bytes()
+
+
+@pytest.mark.parametrize('case, aside_as, says', [
+    ('a line nested 100 000 deep', 'damaged', 'nested more than 32 levels'),
+    ('another format version', 'foreign', "this planner reads andor_planner/journal/1, "
+                                          "andor_planner/journal/2"),
+    ('a bad lower_leaves', 'damaged', "lower_leaves 'often' is not one of auto, report"),
+])
+def test_a_journal_that_cannot_be_replayed_is_named_and_the_session_starts(tmp_path, one_leg,
+                                                                           case, aside_as,
+                                                                           says):
+    tail, header = b'', None
+    if case == 'a line nested 100 000 deep':
+        tail = b'{"op":' * 100_000 + b'"undo"' + b'}' * 100_000 + b'\n'
+    elif case == 'another format version':
+        header = lambda line: dict(line, schema='andor_planner/journal/3')  # noqa: E731
+    else:
+        header = lambda line: dict(line, options={  # noqa: E731
+            'auto_solve_parents': False, 'lower_leaves': 'often'})
+    journal, original = journal_with(tmp_path, one_leg, tail, header)
+    logs: list[str] = []
+    session = Session(one_leg, journal_file=str(journal), log=logs.append)
+    assert session.journal_error is None and session.replayed == 0
+    [aside] = glob.glob(f'{journal}.{aside_as}-*')
+    assert open(aside, 'rb').read() == original
+    assert len(logs) == 1 and says in logs[0] and len(logs[0]) < 600
+    report_all(session, START[:1])
+    session.close()
