@@ -146,12 +146,24 @@ class Session:
         self._new_segment()
         return Outcome(True, 'reset', '', None, 'back to the initial state')
 
-    def switch_graph(self, graph: TaskGraph) -> Outcome:
+    def planner_for(self, graph: TaskGraph) -> Planner:
+        """A fresh planner for `graph` with this session's agents and options, for
+        `switch_graph`. It only reads the session, so a caller can build it on a thread of
+        its own (a large graph takes seconds) while the session goes on answering."""
+        return Planner(graph, self.planner.agents,
+                       auto_solve_parents=self.planner.auto_solve_parents,
+                       lower_leaves=self.planner.lower_leaves)
+
+    def switch_graph(self, graph: TaskGraph, planner: Optional[Planner] = None) -> Outcome:
         """Start over on another graph (a run-time switch), with the same agents and
-        options. With a journal, the switch is an entry, on disk before this returns, and
+        options; `planner` is `planner_for(graph)` built beforehand, or None to build it
+        here. With a journal, the switch is an entry, on disk before this returns, and
         the journal goes on in a new segment headed by the new graph: a restart resumes on
         it, also with the old graph on its command line. Refused (nothing changes) when
         the session is closed or its journal cannot be written."""
+        if planner is not None and (planner.graph is not graph or PlannerOptions(
+                planner.auto_solve_parents, planner.lower_leaves) != self.options):
+            raise ValueError('switch_graph needs planner_for(graph) of this session')
         action, name = 'graph', graph.path
         if self.closed:
             return Outcome.rejected(action, name, None, Rejection(
@@ -160,9 +172,7 @@ class Session:
             return Outcome.rejected(action, name, None, Rejection(
                 RejectionCode.JOURNAL_ERROR, 'refused: the journal cannot be written '
                 f'({self.journal_error})'))
-        planner = Planner(graph, self.planner.agents,
-                          auto_solve_parents=self.planner.auto_solve_parents,
-                          lower_leaves=self.planner.lower_leaves)
+        planner = planner or self.planner_for(graph)
         if not self._record(GraphEntry(GraphRef.of(graph))):
             return Outcome.rejected(action, name, None, Rejection(
                 RejectionCode.JOURNAL_ERROR, 'refused: the journal cannot be written '
@@ -248,10 +258,7 @@ class Session:
             self._log(f'journal: resuming on graph {graph.top.scope} ({graph.path}), which '
                       'the run had switched to, not on the graph it was started with '
                       f'({self.graph.path})')
-            self.graph = graph
-            self.planner = Planner(graph, self.planner.agents,
-                                   auto_solve_parents=self.planner.auto_solve_parents,
-                                   lower_leaves=self.planner.lower_leaves)
+            self.graph, self.planner = graph, self.planner_for(graph)
         header = contents.header
         self._started_with, self._segment = header.started_with, header.segment
         changed = header.agents and agents_difference(header.agents, self.planner.agents)

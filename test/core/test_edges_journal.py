@@ -223,8 +223,10 @@ def test_a_graph_switch_is_in_the_journal_and_a_restart_resumes_on_it(tmp_path):
     journal = tmp_path / 'run.journal'
     session = Session(one, journal_file=str(journal))
     report_all(session, START[:2])
-    switched = session.switch_graph(two)
-    assert switched.accepted and session.graph is two and session.planner.accepted_count == 0
+    planner = session.planner_for(two)        # the node builds it off its executor
+    switched = session.switch_graph(two, planner)
+    assert switched.accepted and session.planner is planner and session.graph is two
+    assert session.planner.accepted_count == 0
     report_all(session, START[:3])
     expected = snapshot(session.planner)
     session.close()
