@@ -122,6 +122,7 @@ class _Loader:
         # (file, arc name) -> resolved lower file
         self.lower_of: dict[tuple[str, str], str] = {}
         self.raw: dict[str, bytes] = {}
+        self._found: dict[tuple[str, str], str] = {}
 
     def display(self, path: str) -> str:
         """A path as messages show it: relative to the current folder when the user gave a
@@ -162,6 +163,9 @@ class _Loader:
 
     def resolve_lower(self, path: str, arc: ArcDecl, including_dir: str) -> Optional[str]:
         """The file of an arc's lower graph, or None (with the problem recorded)."""
+        key = (including_dir, arc.lower)
+        if key in self._found:        # a table's legs all name one file: look once
+            return self._found[key]
         tried = _candidates(arc.lower, including_dir, self.top_dir)
         allowed = [p for p in tried if self.within_bounds(p)]
         # Anything that is there and not a folder: a pipe or a device is then refused by
@@ -169,6 +173,7 @@ class _Loader:
         found = next((p for p in allowed if os.path.exists(p) and not os.path.isdir(p)),
                      None)
         if found is not None:
+            self._found[key] = found
             return found
         tok = arc.lower_token
         name = quoted(arc.lower)
