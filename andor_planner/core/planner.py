@@ -52,17 +52,21 @@ class Planner(PlannerView):
 
     def __init__(self, graph: TaskGraph, agents: Optional[AgentConfig] = None, *,
                  auto_solve_parents: bool = False, lower_leaves: str = 'auto',
-                 failures_to_block: int = 1, first_revision: int = 1):
+                 failures_to_block: int = 1, first_revision: int = 1,
+                 unavailable: Optional[dict[str, str]] = None):
         """`failures_to_block`: failures after which an arc is blocked (1: the first).
         `first_revision`: the revision of the initial state (a planner that replaces
-        another, after a graph switch, starts above the old one's)."""
+        another, after a graph switch, starts above the old one's). `unavailable`: agents
+        away from the start (agent -> reason; unknown names are ignored)."""
         if lower_leaves not in LOWER_LEAVES_MODES:
             raise ValueError(f'lower_leaves must be one of {LOWER_LEAVES_MODES}, '
                              f'not {lower_leaves!r}')
         agents = agents or AgentConfig()
         arc_agent = tuple(agents.agent_of(graph, a.id) for a in graph.arcs)
         state = ProtocolState(graph, arc_agent, auto_solve_parents=auto_solve_parents,
-                              lower_leaves=lower_leaves, failures_to_block=failures_to_block)
+                              lower_leaves=lower_leaves, failures_to_block=failures_to_block,
+                              unavailable={agent: why for agent, why in (unavailable or {}).items()
+                                           if agent in agents.agents})
         costs = CostModel(graph, state, lower_leaves)
         self._init_view(graph, agents, state, costs)
         self._names = NameResolver(graph)

@@ -28,7 +28,8 @@ class ProtocolState:
     """The mutable protocol state of one run (costs live in `costs.CostModel`)."""
 
     def __init__(self, graph: TaskGraph, arc_agent: tuple[str, ...], *,
-                 auto_solve_parents: bool, lower_leaves: str, failures_to_block: int = 1):
+                 auto_solve_parents: bool, lower_leaves: str, failures_to_block: int = 1,
+                 unavailable: Optional[dict[str, str]] = None):
         g = self.graph = graph
         self.auto_solve_parents = auto_solve_parents
         self.lower_leaves = LowerLeaves(lower_leaves)
@@ -45,7 +46,7 @@ class ProtocolState:
                 self._arcs_of_agent.setdefault(agent, []).append(a)
         #: Agents marked unavailable, with the reason. The cell's state, not the run's: it
         #: is kept across reset and is not part of the undo history.
-        self.unavailable: dict[str, str] = {}
+        self.unavailable: dict[str, str] = dict(unavailable or {})
         #: What an arc's cost depends on: its children and, refined, its lower root.
         self.inputs: tuple[tuple[int, ...], ...] = tuple(
             a.children + ((g.instances[a.lower].root,) if a.lower is not None else ())

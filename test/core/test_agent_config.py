@@ -36,7 +36,7 @@ def test_explicit_values_override_the_file(agents_file):
 def test_an_override_is_checked_like_the_file(agents_file):
     with pytest.raises(AgentsFileError) as raised:
         agent_config(agents_file, human='somebody')
-    assert "agent(s) ['somebody'] are used but not listed" in str(raised.value)
+    assert 'agent(s) somebody are used but not listed' in str(raised.value)
     with pytest.raises(AgentsFileError) as raised:
         agent_config(default='two words', where='parameters')
     assert str(raised.value).startswith("parameters: agent name 'two words' must start")
@@ -45,4 +45,4 @@ def test_an_override_is_checked_like_the_file(agents_file):
 def test_a_missing_file_says_so(tmp_path):
     with pytest.raises(AgentsFileError) as raised:
         agent_config(str(tmp_path / 'nowhere.yaml'))
-    assert 'cannot read the agents file' in str(raised.value)
+    assert 'cannot read the file: No such file or directory' in str(raised.value)

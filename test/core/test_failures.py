@@ -230,3 +230,28 @@ def test_an_unavailable_human_moves_the_work_to_the_robot():
     assert assigned(p) == {'robot': f'{LEG1}:h1', 'human': None}
     assert p.remaining_cost == 3 + 3 + 1, "both legs by the robot's h1 + h3, then h3"
     check_state(p)
+
+
+def test_the_journal_keeps_failures_absences_and_the_revision_across_reset_and_restart(
+        tmp_path):
+    journal = str(tmp_path / 'run.jsonl')
+    session = Session(load_graph(SHIPPED), journal_file=journal)
+    for report in [(NODE, 'Plate_initialPose'), (NODE, 'Leg1_initialPose'),
+                   (HYPERARC, 'h0'), (NODE, 'Plate_assemblyPose')]:
+        assert session.report(*report).accepted
+    assert session.report_failure('h2', LEG1, 'robot', 'slipped').accepted
+    assert session.set_availability('human', False, 'lunch').accepted
+    shown = feasible_document(session.planner)
+    session.close()
+    again = Session(load_graph(SHIPPED), journal_file=journal)
+    assert feasible_document(again.planner) == shown, 'the restart shows what was shown'
+    assert again.reset().accepted
+    after_reset = feasible_document(again.planner)
+    assert after_reset['blocked'] == [], 'reset clears every block'
+    assert after_reset['agents']['human'] == {'available': False, 'reason': 'lunch'}
+    assert after_reset['revision'] > shown['revision']
+    again.close()
+    third = Session(load_graph(SHIPPED), journal_file=journal)
+    assert third.replayed == 0, 'a reset starts a new segment: nothing to replay'
+    assert feasible_document(third.planner) == after_reset
+    third.close()
