@@ -1,4 +1,12 @@
-"""Problems found in graph files, and the exceptions of the planning core."""
+"""Problems found in graph files, and the root of the package's exceptions.
+
+Every error the package raises for a user to act on derives from `AndOrError`: here
+`GraphLoadError`, `ReportFormatError` and `JournalError`; elsewhere, each under it,
+`journal.JournalDamaged` and `journal.JournalLocked`, `agents.AgentsFileError`,
+`file_access.FileRefused`, and in the ROS face `parameters.PlannerConfigError`,
+`process.RosArgumentsError` and `share.ShareNotFoundError`. A face catches `AndOrError`
+and prints the message; anything else is a bug, with its traceback.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass

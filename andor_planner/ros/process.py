@@ -16,11 +16,13 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from ..core.problems import AndOrError
+
 #: Exit code of a process whose command line cannot be used (as argparse's).
 EXIT_USAGE = 2
 
 
-class RosArgumentsError(Exception):
+class RosArgumentsError(AndOrError):
     """The ROS arguments of the command line cannot be used; the message says why."""
 
 

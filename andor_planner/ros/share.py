@@ -12,12 +12,14 @@ from dataclasses import dataclass
 import os
 import sys
 
+from ..core.problems import AndOrError
+
 PACKAGE = 'andor_planner'
 #: The seed document's two-leg table assembly, relative to the share directory.
 DEFAULT_GRAPH = os.path.join('graphs', 'TableAssembly.txt')
 
 
-class ShareNotFoundError(FileNotFoundError):
+class ShareNotFoundError(AndOrError, FileNotFoundError):
     """None of the places the shipped files could be holds them."""
 
 
