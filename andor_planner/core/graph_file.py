@@ -252,11 +252,11 @@ class _Parser:
                 break
             name = self.take()
             if self.at_end():
-                self.error(name, f'node {name.text!r} has no cost; a node line is '
+                self.error(name, f'node {quoted(name.text)} has no cost; a node line is '
                                  '"NODE_NAME COST"')
                 return nodes
             cost_tok = self.take()
-            nodes.append(NodeDecl(name.text, self.cost_of(cost_tok, f'node {name.text!r}'),
+            nodes.append(NodeDecl(name.text, self.cost_of(cost_tok, f'node {quoted(name.text)}'),
                                   name))
         if declared is None:
             return nodes
@@ -271,7 +271,7 @@ class _Parser:
         while not self.at_end() and self.looks_like_node_line(self.pos) and not (
                 self.looks_like_arc_header(self.pos)):
             name, cost_tok = self.take(), self.take()
-            nodes.append(NodeDecl(name.text, self.cost_of(cost_tok, f'node {name.text!r}'),
+            nodes.append(NodeDecl(name.text, self.cost_of(cost_tok, f'node {quoted(name.text)}'),
                                   name))
             extra += 1
         if extra:
@@ -290,7 +290,7 @@ class _Parser:
             if header is None:
                 continue
             name, count_tok, parent, cost_tok, lower_tok = header
-            what = f'hyper-arc {name.text!r}'
+            what = f'hyper-arc {quoted(name.text)}'
             cost = self.cost_of(cost_tok, what)
             declared = parse_count(count_tok.text)
             if declared is None:
@@ -334,7 +334,7 @@ class _Parser:
         if len(self.tokens) - start < fields:
             head = self.tokens[start]
             self.error(head, f'the file ends inside a hyper-arc header starting with '
-                             f'{head.text!r}; an arc header is "ARC_NAME NUM_CHILDREN '
+                             f'{quoted(head.text)}; an arc header is "ARC_NAME NUM_CHILDREN '
                              'PARENT COST LOWER" followed by the child names')
             self.pos = len(self.tokens)
             return None
@@ -417,23 +417,26 @@ def check_description(desc: GraphDescription, problems: list[Problem]) -> None:
         _check_reportable(token, what, error)
     first_node: dict[str, NodeDecl] = _index_by_name(desc.nodes, 'node', error)
     if desc.root not in first_node:
-        error(desc.root_token, f'the root {desc.root!r} named in the header is not declared '
+        error(desc.root_token, f'the root {quoted(desc.root)} named in the header is not declared '
                                'as a node; add "' + desc.root + ' 0" to the node list')
     _index_by_name(desc.arcs, 'hyper-arc', error)
     for arc in desc.arcs:
         if arc.parent not in first_node:
-            error(arc.parent_token, f'hyper-arc {arc.name!r} has parent {arc.parent!r}, '
+            error(arc.parent_token, f'hyper-arc {quoted(arc.name)} has parent '
+                                    f'{quoted(arc.parent)}, '
                                     'which is not a declared node' + _hint(arc.parent,
                                                                            first_node))
         seen: set[str] = set()
         for child, token in zip(arc.children, arc.child_tokens):
             if child not in first_node:
-                error(token, f'hyper-arc {arc.name!r} has child {child!r}, which is not a '
+                error(token, f'hyper-arc {quoted(arc.name)} has child {quoted(child)}, '
+                             'which is not a '
                              'declared node' + _hint(child, first_node))
             elif child in seen:
-                error(token, f'hyper-arc {arc.name!r} lists child {child!r} twice')
+                error(token, f'hyper-arc {quoted(arc.name)} lists child {quoted(child)} twice')
             elif child == arc.parent:
-                error(token, f'hyper-arc {arc.name!r} has {child!r} as both parent and '
+                error(token, f'hyper-arc {quoted(arc.name)} has {quoted(child)} as both '
+                             'parent and '
                              f'child (cycle: {child} -> {arc.name} -> {child})')
             seen.add(child)
     if any(p.is_error and p.file == desc.path for p in problems):
@@ -467,7 +470,7 @@ def _index_by_name(decls, what: str, error) -> dict:
     first: dict = {}
     for decl in decls:
         if decl.name in first:
-            error(decl.token, f'{what} {decl.name!r} is declared twice (first at line '
+            error(decl.token, f'{what} {quoted(decl.name)} is declared twice (first at line '
                               f'{first[decl.name].token.line}); rename one of them')
         else:
             first[decl.name] = decl
@@ -506,7 +509,7 @@ def bottom_up(start: str, producers: dict[str, list[ArcDecl]],
 def _hint(name: str, known: dict) -> str:
     import difflib
     close = difflib.get_close_matches(name, list(known), n=1)
-    return f'; did you mean {close[0]!r}?' if close else '; declare it in the node list'
+    return f'; did you mean {quoted(close[0])}?' if close else '; declare it in the node list'
 
 
 def _check_cycles(desc: GraphDescription, error) -> None:
@@ -564,8 +567,8 @@ def _check_unreachable(desc: GraphDescription, nodes: dict[str, NodeDecl], warni
                     todo.append(child)
     for node in desc.nodes:
         if node.name not in reached:
-            warning(node.token, f'node {node.name!r} is not reachable from the root '
-                                f'{desc.root!r} by any hyper-arc; no solution uses it')
+            warning(node.token, f'node {quoted(node.name)} is not reachable from the root '
+                                f'{quoted(desc.root)} by any hyper-arc; no solution uses it')
 
 
 def _check_shared_children(desc: GraphDescription, nodes: dict[str, NodeDecl],
@@ -608,9 +611,10 @@ def _check_shared_children(desc: GraphDescription, nodes: dict[str, NodeDecl],
                 if top in warned:
                     continue
                 warned.add(top)
-                warning(arc.token, f'node {top!r} can be needed twice in one solution: '
-                                   f'both children {arc.children[i]!r} and '
-                                   f'{arc.children[j]!r} of hyper-arc {arc.name!r} can '
+                warning(arc.token, f'node {quoted(top)} can be needed twice in one solution: '
+                                   f'both children {quoted(arc.children[i])} and '
+                                   f'{quoted(arc.children[j])} of hyper-arc '
+                                   f'{quoted(arc.name)} can '
                                    f'require it, but a node is consumed by the first arc '
                                    'that uses it, so the other can never run')
 
