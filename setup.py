@@ -18,7 +18,7 @@ setup(
         # wrappers make that true after `colcon build` and after a plain `pip install .`.
         ('lib/' + PACKAGE, glob('scripts/ros2_run/*')),
     ],
-    install_requires=['setuptools', 'PyYAML'],
+    install_requires=['setuptools', 'PyYAML', 'rich'],
     extras_require={'test': ['pytest', 'hypothesis']},
     zip_safe=True,
     maintainer='andor_planner maintainers',

@@ -1,15 +1,22 @@
-"""The `andor` command line: validate, show, plan, simulate, replay, dot, generate.
+"""The `andor` command line.
 
-Exit codes: 0 fine, 1 the graph has errors (or a run ends in a dead end), 2 bad usage.
+Offline, on graph files: validate, show, plan, simulate, replay, dot, generate. Live, against
+a running planner node: status, report, fail, undo, reset, plan --live, watch.
+
+Exit codes: 0 fine (a report accepted), 1 the graph has errors, a run ends in a dead end or
+the planner rejected the report (the reason is printed), 2 bad usage, 3 no planner answered
+in time. Only the live commands load rclpy, and only when they run.
 """
 from __future__ import annotations
 
 import argparse
+from collections import deque
+import contextlib
 import json
 import os
 import random
 import sys
-from typing import Optional, Sequence
+from typing import Iterator, Optional, Sequence
 
 from . import __version__
 from .core.agents import AgentConfig, AgentsFileError, load_agents_file
@@ -18,15 +25,30 @@ from .core.dot import to_dot
 from .core.generate import write_table
 from .core.graph import check_graph, TaskGraph
 from .core.journal import read_journal
-from .core.planner import HYPERARC, LOWER_LEAVES_MODES, NODE, Planner
-from .core.problems import AndOrError, JournalError
+from .core.planner import LOWER_LEAVES_MODES, NODE, Planner
+from .core.problems import AndOrError, JournalError, ReportFormatError
+from .core.reports import parse_report
 from .core.session import replay, Session
+from .state_view import (event_text, plan_lines, SHOWN_EVENTS, status_lines, watch_line,
+                         watch_panel)
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NO_PLANNER = 0, 1, 2, 3
+#: What --node and --timeout default to (the planner's own default name: interface.py,
+#: which imports rclpy, so the offline commands cannot read it from there).
+DEFAULT_NODE = '/andor_planner'
+DEFAULT_TIMEOUT = 10.0
 
 
 class _Failure(Exception):
     """An ordinary error: print it, exit 1, no traceback."""
+
+
+class _Usage(Exception):
+    """The command line asks for something that cannot be done: print it, exit 2."""
+
+
+class _NoPlanner(Exception):
+    """No planner answered in time: print what may help, exit 3."""
 
 
 def _fmt(cost) -> str:
@@ -132,22 +154,17 @@ def cmd_show(args) -> int:
 
 
 def cmd_plan(args) -> int:
+    if args.live:
+        return _live_plan(args)
+    if not args.file:
+        raise _Usage('plan needs a graph FILE, or --live to ask a running planner')
     planner = _planner(args, quiet=args.json)
     doc = plan_document(planner)
     if args.json:
         print(json.dumps(doc, indent=1))
-        return EXIT_FAILED if doc['dead_end'] else EXIT_OK
-    if doc['dead_end']:
-        print(f'dead end: {doc["dead_end_reason"]}')
-        return EXIT_FAILED
-    print(f'{doc["graph"]}: {len(doc["steps"])} steps, remaining cost '
-          f'{_fmt(planner.remaining_cost)}')
-    for number, step in enumerate(doc['steps'], start=1):
-        who = f' by {step["agent"]}' if step['kind'] == HYPERARC else ''
-        now = '  (feasible now)' if step['feasible'] else ''
-        print(f'{number:4}. {step["kind"]:<8} {step["graph"]} {step["name"]}{who} '
-              f'cost {_fmt(step["cost"])}{now}')
-    return EXIT_OK
+    else:
+        print('\n'.join(plan_lines(doc)))
+    return EXIT_FAILED if doc['dead_end'] else EXIT_OK
 
 
 def _choose(policy: str, feasible: list, rng: random.Random):
@@ -257,6 +274,213 @@ def cmd_generate(args) -> int:
 
 
 # ---------------------------------------------------------------------------------------
+# The live commands: a client of the running planner node (rclpy, imported only here).
+@contextlib.contextmanager
+def _planner_client(args) -> Iterator:
+    """A `PlannerClient` of the planner named by --node, giving up after --timeout; its
+    errors become exit codes (3: no planner answered, 2: a name that cannot be one)."""
+    from .ros.planner_client import NoPlannerError, PlannerClient, PlannerNameError
+    try:
+        client = PlannerClient(args.node, args.timeout)
+    except PlannerNameError as err:
+        raise _Usage(str(err)) from None
+    try:
+        yield client
+    except NoPlannerError as err:
+        raise _NoPlanner(str(err)) from None
+    finally:
+        client.close()
+
+
+def _interface():
+    from .ros import interface
+    return interface
+
+
+def _print_event(event: dict, as_json: bool) -> int:
+    """Print the planner's answer; exit 0 if it accepted, 1 (the reason on stderr) if not."""
+    if as_json:
+        print(json.dumps(event, indent=1))
+    elif event.get('accepted'):
+        print(event_text(event))
+    else:
+        print(f'andor: {event_text(event)}', file=sys.stderr)
+    return EXIT_OK if event.get('accepted') else EXIT_FAILED
+
+
+def _report_payload(args, extra: Optional[dict] = None) -> dict:
+    """The JSON object a report carries, checked here as the planner would read it, so a
+    name it could never accept is a usage error before anything is sent."""
+    payload = {'name': args.name}
+    if args.graph is not None:
+        payload['graph'] = args.graph
+    if args.agent is not None:
+        payload['agent'] = args.agent
+    try:
+        parse_report(json.dumps(payload))
+    except ReportFormatError as err:
+        raise _Usage(str(err)) from None
+    payload.update(extra or {})
+    return payload
+
+
+def cmd_status(args) -> int:
+    with _planner_client(args) as client:
+        feasible, assignments = client.state()
+    if args.json:
+        print(json.dumps(feasible, indent=1))
+    else:
+        print('\n'.join(status_lines(feasible, assignments)))
+    return EXIT_OK
+
+
+def cmd_report(args) -> int:
+    interface = _interface()
+    topic = interface.SOLVED_NODES if args.kind == 'node' else interface.SOLVED_HYPERARCS
+    payload = _report_payload(args)
+    with _planner_client(args) as client:
+        event = client.report(topic, payload)
+    return _print_event(event, args.json)
+
+
+def cmd_fail(args) -> int:
+    payload = _report_payload(args, {'reason': args.reason} if args.reason else None)
+    with _planner_client(args) as client:
+        event = client.report(_interface().FAILED_HYPERARCS, payload)
+    return _print_event(event, args.json)
+
+
+def _trigger(args, service: str) -> int:
+    with _planner_client(args) as client:
+        response = client.call(service)
+    try:
+        event = json.loads(response.message)
+    except ValueError:
+        event = None
+    if not isinstance(event, dict):
+        event = {'accepted': response.success, 'action': service,
+                 'reason': response.message}
+    return _print_event(event, args.json)
+
+
+def cmd_undo(args) -> int:
+    return _trigger(args, _interface().UNDO)
+
+
+def cmd_reset(args) -> int:
+    return _trigger(args, _interface().RESET)
+
+
+def _live_plan(args) -> int:
+    given = [option for option, value in (('FILE', args.file),
+                                          ('--agents-file', args.agents_file),
+                                          ('--human-suffix', args.human_suffix),
+                                          ('--auto-solve-parents', args.auto_solve_parents))
+             if value] + (['--lower-leaves'] if args.lower_leaves != 'auto' else [])
+    if given:
+        raise _Usage(f'plan --live asks the running planner; {", ".join(given)} '
+                     'belong to a plan from a file')
+    with _planner_client(args) as client:
+        response = client.call(_interface().GET_PLAN)
+    try:
+        doc = json.loads(response.message)
+    except ValueError:
+        doc = None
+    if not response.success or not isinstance(doc, dict):
+        raise _Failure(f'the planner did not give its plan: {response.message}')
+    if args.json:
+        print(json.dumps(doc, indent=1))
+    else:
+        print('\n'.join(plan_lines(doc)))
+    return EXIT_FAILED if doc.get('dead_end') else EXIT_OK
+
+
+class _Watch:
+    """What `andor watch` has seen: the latest state, the last events, what to redraw."""
+
+    def __init__(self, planner: str, lines: bool):
+        self.planner = planner
+        self.lines = lines
+        self.feasible: Optional[dict] = None
+        self.assignments: Optional[dict] = None
+        self.events: deque = deque(maxlen=SHOWN_EVENTS)
+        self.states_shown = 0
+        self.changed = False
+        self.gone = False
+
+    def on_state(self, feasible: dict, assignments: dict) -> None:
+        if feasible is self.feasible and assignments is self.assignments:
+            return
+        self.feasible, self.assignments = feasible, assignments
+        self.gone = False
+        self.states_shown += 1
+        self.changed = True
+        if self.lines:
+            print(watch_line(feasible, assignments), flush=True)
+
+    def on_event(self, event: dict) -> None:
+        self.events.append(event)
+        self.changed = True
+        if self.lines:
+            print(f'event {event_text(event)}', flush=True)
+
+    def planner_present(self, present: bool) -> None:
+        if present or self.gone or self.feasible is None:
+            return
+        self.gone = True
+        self.changed = True
+        if self.lines:
+            print(f'{self.planner} is gone; waiting for it to come back', flush=True)
+
+    def panel(self):
+        if self.gone:
+            from rich.console import Group
+            from rich.text import Text
+            return Group(Text(f'{self.planner} is gone; waiting for it to come back',
+                              style='bold red'),
+                         watch_panel(self.planner, self.feasible, self.assignments,
+                                     self.events))
+        return watch_panel(self.planner, self.feasible, self.assignments, self.events)
+
+
+def cmd_watch(args) -> int:
+    count = 1 if args.once else args.count
+    lines = args.lines or not sys.stdout.isatty()
+    if not lines:
+        try:
+            from rich.console import Console
+            from rich.live import Live
+        except ImportError:     # pragma: no cover - rich is a dependency of the package
+            print('andor: rich is not installed; printing line by line', file=sys.stderr)
+            lines = True
+    feasible_topic = _interface().FEASIBLE
+    with _planner_client(args) as client:
+        view = _Watch(client.planner, lines)
+        client.follow(view.on_state, view.on_event)
+        if not client.spin_until(lambda: view.feasible is not None):
+            raise client.no_planner(f'nothing on {client.topic(feasible_topic)}')
+
+        def run(redraw) -> None:
+            while count is None or view.states_shown < count:
+                client.spin_once()
+                view.planner_present(
+                    client.node.count_publishers(client.topic(feasible_topic)) > 0)
+                if view.changed:
+                    view.changed = False
+                    redraw()
+
+        try:
+            if lines:
+                run(lambda: None)
+            else:
+                with Live(view.panel(), console=Console(), auto_refresh=False) as live:
+                    run(lambda: live.update(view.panel(), refresh=True))
+        except KeyboardInterrupt:
+            pass        # Ctrl-C is how a watch ends
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------------------
 def _positive(text: str) -> int:
     try:
         value = int(text)
@@ -267,17 +491,29 @@ def _positive(text: str) -> int:
     return value
 
 
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
+    if not value > 0 or value == float('inf'):
+        raise argparse.ArgumentTypeError('must be a positive number of seconds')
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='andor', description='Load, check and plan hierarchical AND/OR task graphs '
         '(the planning core of the andor_planner ROS 2 package).',
-        epilog='Exit codes: 0 fine, 1 the graph has errors or the run ends in a dead end, '
-        '2 bad usage.')
+        epilog='Exit codes: 0 fine (a report accepted), 1 the graph has errors, the run ends '
+        'in a dead end or the planner rejected the report, 2 bad usage, 3 no planner '
+        'answered in time.')
     parser.add_argument('--version', action='version', version=f'andor {__version__}')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
 
-    def planner_options(p: argparse.ArgumentParser) -> None:
-        p.add_argument('file', metavar='FILE', help='top-level graph file')
+    def planner_options(p: argparse.ArgumentParser, file_required: bool = True) -> None:
+        p.add_argument('file', metavar='FILE', help='top-level graph file',
+                       nargs=None if file_required else '?')
         p.add_argument('--agents-file', metavar='YAML', help='assign arcs to agents')
         p.add_argument('--human-suffix', metavar='SUFFIX', default=None,
                        help='arcs whose name ends in this are the human\'s (default _human)')
@@ -300,8 +536,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true')
     p.set_defaults(run=cmd_show)
 
-    p = sub.add_parser('plan', help='the least-cost plan from the initial state')
-    planner_options(p)
+    def live_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument('--node', metavar='NAME', default=DEFAULT_NODE,
+                       help=f'the planner node (default {DEFAULT_NODE})')
+        p.add_argument('--timeout', metavar='SECONDS', type=_seconds,
+                       default=DEFAULT_TIMEOUT, help='give up (exit 3) when the planner has '
+                       f'not answered within this time (default {DEFAULT_TIMEOUT:g})')
+
+    p = sub.add_parser('plan', help='the least-cost plan from the initial state, or the '
+                       'running planner\'s (--live)',
+                       description='The least-cost plan: of FILE from its initial state, or '
+                       'with --live the running planner\'s (its ~/get_plan service).')
+    planner_options(p, file_required=False)
+    p.add_argument('--live', action='store_true', help='ask the running planner (no FILE)')
+    live_options(p)
     p.add_argument('--json', action='store_true')
     p.set_defaults(run=cmd_plan)
 
@@ -342,6 +590,60 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument('-o', '--output', metavar='DIR', default='.',
                    help='folder to write into (default: current folder)')
     t.set_defaults(run=cmd_generate)
+
+    # The live commands, against a running planner node.
+    p = sub.add_parser('status', help='the running planner\'s state',
+                       description='The running planner\'s state: progress, remaining cost, '
+                       'next action per agent, what is feasible now.')
+    live_options(p)
+    p.add_argument('--json', action='store_true', help='print the latest ~/feasible document')
+    p.set_defaults(run=cmd_status)
+
+    def report_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument('--graph', metavar='SCOPE', help='the graph instance of the item, e.g. '
+                       'TableAssembly:h1:ConnectLegPlate (needed when the name is ambiguous)')
+        p.add_argument('--agent', metavar='AGENT', help='who did it')
+        live_options(p)
+        p.add_argument('--json', action='store_true', help='print the planner\'s event')
+
+    p = sub.add_parser('report', help='report a node or hyper-arc solved to the running '
+                       'planner', description='Report a node (perception confirms it) or a '
+                       'hyper-arc (an agent did it) solved, and print the planner\'s answer. '
+                       'Exit 0 accepted, 1 rejected (with the reason).')
+    p.add_argument('kind', choices=('node', 'hyperarc'))
+    p.add_argument('name', metavar='NAME')
+    report_options(p)
+    p.set_defaults(run=cmd_report)
+
+    p = sub.add_parser('fail', help='report that a hyper-arc could not be done',
+                       description='Tell the running planner that an agent tried hyper-arc '
+                       'NAME and could not do it (~/failed_hyperarcs), and print its answer.')
+    p.add_argument('name', metavar='NAME')
+    p.add_argument('--reason', metavar='TEXT', help='why it failed (for people)')
+    report_options(p)
+    p.set_defaults(run=cmd_fail)
+
+    for name, what in (('undo', 'take back the last accepted report'),
+                       ('reset', 'start the task over')):
+        p = sub.add_parser(name, help=f'{what} (the running planner)',
+                           description=f'{what[0].upper()}{what[1:]} on the running planner '
+                           f'(its ~/{name} service) and print its answer.')
+        live_options(p)
+        p.add_argument('--json', action='store_true', help='print the planner\'s event')
+        p.set_defaults(run=cmd_undo if name == 'undo' else cmd_reset)
+
+    p = sub.add_parser('watch', help='follow the running planner live',
+                       description='Follow the running planner: progress, next action per '
+                       'agent, what is feasible, the last events. On a terminal the view is '
+                       'redrawn in place; into a pipe or with --lines, one line per state and '
+                       'per event. Ctrl-C ends it.')
+    live_options(p)
+    ends = p.add_mutually_exclusive_group()
+    ends.add_argument('--once', action='store_true', help='show the current state and exit')
+    ends.add_argument('--count', metavar='N', type=_positive, default=None,
+                      help='exit after showing N states (the current one included)')
+    p.add_argument('--lines', action='store_true', help='line by line even on a terminal')
+    p.set_defaults(run=cmd_watch)
     return parser
 
 
@@ -353,6 +655,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except _Failure as err:
         print(f'andor: {err}', file=sys.stderr)
         return EXIT_FAILED
+    except _Usage as err:
+        print(f'andor {args.command}: {err}', file=sys.stderr)
+        return EXIT_USAGE
+    except _NoPlanner as err:
+        print(f'andor: {err}', file=sys.stderr)
+        return EXIT_NO_PLANNER
     except BrokenPipeError:  # pragma: no cover - `andor ... | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
