@@ -152,7 +152,8 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
     style = 'bold green' if feasible.get('solved') else (
         'bold red' if feasible.get('dead_end') else 'bold')
     head = Table.grid(padding=(0, 1))
-    head.add_row(ProgressBar(total=max(total, 1), completed=done if total else 1, width=40),
+    head.add_row(ProgressBar(total=max(total, 1), completed=done if total else 1, width=40,
+                             complete_style='green', finished_style='bold green'),
                  Text(f'{done}/{total} steps'),
                  Text(f'remaining cost {cost_text(feasible.get("remaining_cost"))}'),
                  Text(state, style=style))
@@ -182,9 +183,12 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
 
     log = Table(title='last events', title_justify='left', expand=True, show_header=False)
     log.add_column('event')
-    for event in list(events)[-SHOWN_EVENTS:]:
+    shown = list(events)[-SHOWN_EVENTS:]
+    for event in shown:
         log.add_row(Text(event_text(event),
                          style='green' if event.get('accepted') else 'red'))
+    if not shown:
+        log.add_row(Text('none since the watch started', style='dim'))
     return Panel(Group(head, agents, offered, log),
                  title=f'{feasible.get("graph")} at {planner}, revision '
                        f'{feasible.get("revision")}')

@@ -317,3 +317,10 @@ def test_watch_panel_shows_progress_agents_and_events():
     assert '5/13 steps' in text and 'remaining cost 3' in text
     assert 'TableAssembly:h1:ConnectLegPlate:h2' in text
     assert 'rev 6 rejected hyperarc h3 in TableAssembly: hyper-arc h3 is not feasible' in text
+
+
+def test_the_default_node_is_the_planners_own_name():
+    # cli.py cannot import interface.py (it loads rclpy), so it keeps a copy of the name.
+    from andor_planner.cli import DEFAULT_NODE
+    from andor_planner.ros.interface import DEFAULT_PLANNER
+    assert DEFAULT_NODE == DEFAULT_PLANNER
