@@ -25,6 +25,7 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from ..core.outcomes import excerpt
 from .interface import (ASSIGNMENTS, DEFAULT_PLANNER, EVENTS, EVENTS_QOS, FEASIBLE,
                         LATCHED_QOS, planner_topic, REPORT_QOS)
 
@@ -232,11 +233,12 @@ class PlannerClient:
                     'take such reports?')
             raise self.no_planner(f'nothing matched {report_topic} and {events_topic}')
         seen = len(self.events)
-        publisher.publish(String(data=json.dumps(payload)))
+        text = json.dumps(payload)
+        publisher.publish(String(data=text))
 
         def answer() -> Optional[dict]:
             for event in self.events[seen:]:
-                if _answers(event, topic, payload):
+                if _answers(event, topic, payload, text):
                     return event
             return None
 
@@ -274,11 +276,17 @@ class PlannerClient:
         self._subscribe_state()
 
 
-def _answers(event: dict, topic: str, payload: dict) -> bool:
-    """Whether `event` is the planner's answer to our `payload` on `topic`: the same source
-    topic and name, and the same graph and agent where the report gave them (an event names
-    the scope the name resolved to, so a report without a graph matches any)."""
-    if event.get('source') != topic or event.get('name') != payload['name']:
+def _answers(event: dict, topic: str, payload: dict, text: str) -> bool:
+    """Whether `event` is the planner's answer to our `payload` (sent as `text`) on `topic`:
+    the same source topic and name, and the same graph and agent where the report gave them
+    (an event names the scope the name resolved to, so a report without a graph matches any).
+    A message refused as a whole (the planner overloaded, say) is named by the start of its
+    text instead."""
+    if event.get('source') != topic:
+        return False
+    if not event.get('accepted') and event.get('name') == excerpt(text):
+        return True
+    if event.get('name') != payload['name']:
         return False
     return all(payload.get(key) is None or event.get(key) == payload[key]
                for key in ('graph', 'agent'))

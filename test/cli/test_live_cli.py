@@ -324,3 +324,21 @@ def test_the_default_node_is_the_planners_own_name():
     from andor_planner.cli import DEFAULT_NODE
     from andor_planner.ros.interface import DEFAULT_PLANNER
     assert DEFAULT_NODE == DEFAULT_PLANNER
+
+
+def test_a_report_is_matched_to_its_own_event_only():
+    from andor_planner.ros.planner_client import _answers
+    payload = {'name': 'h2', 'graph': 'TableAssembly:h1:ConnectLegPlate', 'agent': 'robot'}
+    text = json.dumps(payload)
+    ours = {'source': 'solved_hyperarcs', 'accepted': True, 'name': 'h2',
+            'graph': 'TableAssembly:h1:ConnectLegPlate', 'agent': 'robot'}
+    assert _answers(ours, 'solved_hyperarcs', payload, text)
+    for other in ({'source': 'solved_nodes'}, {'name': 'h3'},
+                  {'graph': 'TableAssembly:h2:ConnectLegPlate'}, {'agent': 'human'}):
+        assert not _answers({**ours, **other}, 'solved_hyperarcs', payload, text), other
+    # Without a graph, the event names the scope the name resolved to: any matches.
+    assert _answers(ours, 'solved_hyperarcs', {'name': 'h2'}, '{"name": "h2"}')
+    # A message refused whole is named by the start of its text.
+    refused = {'source': 'solved_hyperarcs', 'accepted': False, 'name': text[:57] + '...',
+               'graph': None, 'agent': None}
+    assert len(text) > 60 and _answers(refused, 'solved_hyperarcs', payload, text)
