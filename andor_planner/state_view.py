@@ -56,6 +56,7 @@ def next_actions(assignments: Optional[dict]) -> list[tuple[str, Optional[dict]]
 
 
 def action_text(action: Optional[dict]) -> str:
+    """An agent's next action as ``scope:arc (cost N)``, or ``-`` for none."""
     if action is None:
         return '-'
     return f'{action.get("graph")}:{action.get("name")} (cost {cost_text(action.get("cost"))})'
