@@ -1,22 +1,94 @@
-"""Graphviz DOT of the current state: one cluster per graph instance.
+"""Graphviz DOT of the current state (one cluster per graph instance), and its reader.
 
 Nodes are ellipses, hyper-arcs small boxes between their children and their parent; a
-refined arc points to the cluster of its lower instance with a dashed edge. Colours: solved
-green, feasible (offered) gold, consumed grey; arcs blue for robots, orange for the human.
+refined arc points to the cluster of its lower instance with a dashed edge. Fill colours say
+the state (solved green, feasible gold, consumed grey, not yet white), the frame of an arc
+its agent (the human orange, the other agents blue, purple, ...); a lower instance that is
+not active has a dashed grey frame. A legend node explains the colours.
+
+Every item carries ``id`` (``node:<scope>:<name>``, ``hyperarc:<scope>:<name>``) and
+``class`` (``andor-node state-solved``, ``andor-arc state-feasible agent-robot``), and every
+cluster ``id="graph:<scope>"`` and ``class="andor-instance active"``: Graphviz copies both
+into its SVG, so a page can find and mark items, and `read_dot` turns the text back into
+the instances and items drawn, for a view without Graphviz.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+import re
+from typing import Optional
+
 from .planner import FEASIBLE, Planner, SOLVED
 
-_SOLVED = '#8fd18f'
-_FEASIBLE = '#ffd54f'
-_CONSUMED = '#c8c8c8'
-_HUMAN = '#ff9f43'
-_ROBOT = '#74b9ff'
+#: Fill colour of each item state.
+STATE_COLOURS = {
+    'solved': '#8fd18f',
+    'feasible': '#ffd54f',
+    'consumed': '#c8c8c8',
+    'open': '#ffffff',
+}
+STATE_MEANINGS = {
+    'solved': 'solved',
+    'feasible': 'feasible (offered now)',
+    'consumed': 'consumed',
+    'open': 'not yet',
+}
+HUMAN_COLOUR = '#f0932b'
+#: Frame colours of the other agents, in the order the agents are configured.
+AGENT_COLOURS = ('#2e86de', '#8e44ad', '#16a085', '#c0392b', '#7f8c8d')
+_INACTIVE = '#9e9e9e'
+_OUT_OF_PLAY = '#8a8a8a'
+_FONT = 'Helvetica'
+_SEPARATOR = ' \u00b7 '   # between an arc's agent and its cost in the label
 
 
-def _quote(text: str) -> str:
-    return '"' + text.replace('\\', '\\\\').replace('"', '\\"') + '"'
+def _escape(text: str) -> str:
+    return text.replace('\\', '\\\\').replace('"', '\\"')
+
+
+def _quote(*lines: str) -> str:
+    """A DOT string; several lines are joined with DOT's own line break (``\\n``), which
+    must not itself be escaped."""
+    return '"' + '\\n'.join(_escape(line) for line in lines) + '"'
+
+
+def _html(text: str) -> str:
+    return text.replace('&', '&amp;').replace('<', '&lt;').replace('>', '&gt;')
+
+
+def _cost_text(cost) -> str:
+    return f'{float(cost):g}'
+
+
+def agent_colours(planner: Planner) -> dict[str, str]:
+    """The frame colour of every agent of the run."""
+    others = iter(AGENT_COLOURS)
+    colours = {}
+    for agent in dict.fromkeys((*planner.agents.agents, *planner.arc_agent)):
+        if agent == planner.agents.human:
+            colours[agent] = HUMAN_COLOUR
+        else:
+            colours[agent] = next(others, AGENT_COLOURS[-1])
+    return colours
+
+
+def _legend(colours: dict[str, str]) -> str:
+    """One HTML-like table, a row per colour and line style: a swatch, then its meaning."""
+    rows = [f'<tr><td bgcolor="{STATE_COLOURS[s]}" border="1" width="28"> </td>'
+            f'<td align="left">{_html(STATE_MEANINGS[s])}</td></tr>' for s in STATE_COLOURS]
+    rows += [f'<tr><td border="2" color="{c}"> </td>'
+             f'<td align="left">{_html(a)}&#39;s hyper-arc</td></tr>'
+             for a, c in colours.items()]
+    styles = (('\u25ce', 'root of a graph (double ring)'),
+              ('- -', 'dashed grey frame: lower graph not active'),
+              ('- &gt;', 'dashed arrow: refined by a lower graph'),
+              (f'<font color="{_OUT_OF_PLAY}">abc</font>', 'grey text: no remaining solution'))
+    rows += [f'<tr><td>{symbol}</td><td align="left">{meaning}</td></tr>'
+             for symbol, meaning in styles]
+    return ('  legend [id="legend", class="andor-legend", shape=plaintext, label=<'
+            '<table border="1" color="#bbbbbb" cellborder="0" cellspacing="2" '
+            'cellpadding="3"><tr><td colspan="2" align="left"><b>Legend</b></td></tr>'
+            f'{"".join(rows)}</table>>];')
 
 
 def to_dot(planner: Planner) -> str:
@@ -24,35 +96,50 @@ def to_dot(planner: Planner) -> str:
     g = planner.graph
     offered_nodes = set(planner.feasible_node_ids())
     offered_arcs = set(planner.feasible_arc_ids())
-    human = planner.agents.human
+    colours = agent_colours(planner)
     lines = ['digraph andor {', '  rankdir=BT;', '  compound=true;',
-             '  node [fontname="Helvetica", fontsize=10];']
+             f'  graph [fontname="{_FONT}", fontsize=12, labelloc=b, labeljust=l];',
+             f'  node [fontname="{_FONT}", fontsize=10];',
+             f'  edge [fontname="{_FONT}", fontsize=9, color="#555555"];']
     for inst in g.instances:
+        active = planner.instance_active(inst.id)
         lines.append(f'  subgraph cluster_{inst.id} {{')
-        label = inst.scope + ('' if planner.instance_active(inst.id) else ' (inactive)')
+        lines.append(f'    id={_quote("graph:" + inst.scope)};')
+        lines.append(f'    class="andor-instance {"active" if active else "inactive"}";')
+        label = inst.scope + ('' if active else ' (inactive)')
         lines.append(f'    label={_quote(label)};')
+        if not active:
+            lines.append(f'    style=dashed; color="{_INACTIVE}"; fontcolor="{_INACTIVE}";')
         for n in inst.nodes:
             node = g.nodes[n]
-            attrs = [f'label={_quote(node.name)}']
             if planner.consumed_by[n] >= 0:
-                attrs.append(f'style=filled, fillcolor="{_CONSUMED}"')
+                state = 'consumed'
             elif planner.status[n] == SOLVED:
-                attrs.append(f'style=filled, fillcolor="{_SOLVED}"')
+                state = 'solved'
             elif planner.status[n] == FEASIBLE and n in offered_nodes:
-                attrs.append(f'style=filled, fillcolor="{_FEASIBLE}"')
+                state = 'feasible'
+            else:
+                state = 'open'
+            attrs = [f'id={_quote(f"node:{inst.scope}:{node.name}")}',
+                     f'class="andor-node state-{state}"', f'label={_quote(node.name)}',
+                     f'style=filled, fillcolor="{STATE_COLOURS[state]}"']
             if n == inst.root:
                 attrs.append('peripheries=2')
             lines.append(f'    n{n} [{", ".join(attrs)}];')
         for a in inst.arcs:
             arc = g.arcs[a]
             agent = planner.arc_agent[a]
-            colour = _HUMAN if agent == human else _ROBOT
             cost = planner.arc_cost(a)
-            label = f'{arc.name}\\n{agent}' + ('' if cost is None else f' {float(cost):g}')
-            fill = (_SOLVED if planner.arc_solved[a] else _FEASIBLE if a in offered_arcs
-                    else 'white')
-            lines.append(f'    a{a} [shape=box, label={_quote(label)}, style="filled,bold", '
-                         f'color="{colour}", fillcolor="{fill}"];')
+            state = ('solved' if planner.arc_solved[a] else
+                     'feasible' if a in offered_arcs else 'open')
+            second = agent if cost is None else agent + _SEPARATOR + _cost_text(cost)
+            attrs = [f'id={_quote(f"hyperarc:{inst.scope}:{arc.name}")}',
+                     f'class="andor-arc state-{state} agent-{agent}"', 'shape=box',
+                     f'label={_quote(arc.name, second)}', 'style="filled,bold"',
+                     f'color="{colours[agent]}"', f'fillcolor="{STATE_COLOURS[state]}"']
+            if cost is None and state == 'open':
+                attrs.append(f'fontcolor="{_OUT_OF_PLAY}"')
+            lines.append(f'    a{a} [{", ".join(attrs)}];')
             lines.append(f'    a{a} -> n{arc.parent};')
             for c in arc.children:
                 lines.append(f'    n{c} -> a{a} [arrowhead=none];')
@@ -62,5 +149,115 @@ def to_dot(planner: Planner) -> str:
             lower_root = g.instances[arc.lower].root
             lines.append(f'  n{lower_root} -> a{arc.id} [style=dashed, '
                          f'ltail=cluster_{arc.lower}, label="refines"];')
+    lines.append(_legend(colours))
     lines.append('}')
     return '\n'.join(lines) + '\n'
+
+
+# ----------------------------------------------------------------------------------------
+# Reading it back: the instances and items a to_dot text draws, for a structured view.
+
+@dataclass(slots=True)
+class DrawnItem:
+    """A node or hyper-arc as `to_dot` drew it."""
+
+    kind: str                     # 'node' or 'hyperarc'
+    scope: str
+    name: str
+    state: str                    # 'solved', 'feasible', 'consumed' or 'open'
+    agent: Optional[str] = None   # hyper-arcs only
+    cost: Optional[str] = None    # hyper-arcs only, as drawn; None: no remaining solution
+    root: bool = False
+    parent: Optional[str] = None  # hyper-arcs: the node they produce
+    children: list[str] = field(default_factory=list)
+    lower: Optional[str] = None   # refined hyper-arcs: the scope of their lower instance
+
+
+@dataclass(slots=True)
+class DrawnInstance:
+    """One graph instance (cluster) as `to_dot` drew it."""
+
+    scope: str
+    active: bool
+    items: list[DrawnItem] = field(default_factory=list)
+
+
+_CLUSTER = re.compile(r'\s*subgraph cluster_(\d+) \{$')
+_STATEMENT = re.compile(r'\s*([na]\d+) \[(.*)\];$')
+_EDGE = re.compile(r'\s*([na]\d+) -> ([na]\d+)(?: \[(.*)\])?;$')
+_SETTING = re.compile(r'\s*(id|class)=("(?:[^"\\]|\\.)*");$')
+_ATTRIBUTE = re.compile(r'(\w+)=("(?:[^"\\]|\\.)*"|[^,\s]+)')
+_UNESCAPE = re.compile(r'\\(.)')
+
+
+def _unquote(value: str) -> list[str]:
+    """The lines of a DOT string written by `_quote`."""
+    if not value.startswith('"'):
+        return [value]
+    body = value[1:-1]
+    lines, current, pos = [], [], 0
+    for match in _UNESCAPE.finditer(body):
+        current.append(body[pos:match.start()])
+        if match.group(1) == 'n':
+            lines.append(''.join(current))
+            current = []
+        else:
+            current.append(match.group(1))
+        pos = match.end()
+    current.append(body[pos:])
+    lines.append(''.join(current))
+    return lines
+
+
+def read_dot(text: str) -> list[DrawnInstance]:
+    """The instances and items of a DOT text written by `to_dot`, in its order.
+
+    Raises ValueError on text `to_dot` did not write (it reads only its own statements).
+    """
+    instances: list[DrawnInstance] = []
+    by_id: dict[str, DrawnItem] = {}
+    cluster_of: dict[str, DrawnInstance] = {}
+    current: Optional[DrawnInstance] = None
+    pending: dict[str, str] = {}
+    for line in text.splitlines():
+        if (match := _CLUSTER.match(line)) is not None:
+            current, pending = None, {'cluster': f'cluster_{match.group(1)}'}
+            continue
+        if 'cluster' in pending and (match := _SETTING.match(line)) is not None:
+            pending[match.group(1)] = _unquote(match.group(2))[0]
+            if 'id' in pending and 'class' in pending:
+                current = DrawnInstance(pending['id'].removeprefix('graph:'),
+                                        pending['class'].split()[-1] == 'active')
+                instances.append(current)
+                cluster_of[pending['cluster']] = current
+                pending = {}
+            continue
+        if (match := _EDGE.match(line)) is not None:
+            source, target = by_id.get(match.group(1)), by_id.get(match.group(2))
+            attrs = dict(_ATTRIBUTE.findall(match.group(3) or ''))
+            if target is not None and 'ltail' in attrs:
+                lower = cluster_of.get(attrs['ltail'])
+                target.lower = lower.scope if lower is not None else None
+            elif source is not None and target is not None:
+                if target.kind == 'hyperarc':
+                    target.children.append(source.name)
+                else:
+                    source.parent = target.name
+            continue
+        if (match := _STATEMENT.match(line)) is not None and current is not None:
+            attrs = dict(_ATTRIBUTE.findall(match.group(2)))
+            classes = _unquote(attrs.get('class', '""'))[0].split()
+            label = _unquote(attrs.get('label', '""'))
+            state = next((c[6:] for c in classes if c.startswith('state-')), 'open')
+            kind = 'node' if match.group(1)[0] == 'n' else 'hyperarc'
+            item = DrawnItem(kind, current.scope, label[0], state,
+                             root=attrs.get('peripheries') == '2')
+            if kind == 'hyperarc':
+                item.agent = next((c[6:] for c in classes if c.startswith('agent-')), None)
+                if len(label) > 1 and _SEPARATOR in label[1]:
+                    item.cost = label[1].rsplit(_SEPARATOR, 1)[1]
+            by_id[match.group(1)] = item
+            current.items.append(item)
+    if not instances and text.strip():
+        raise ValueError('not a DOT text written by andor_planner: no graph instance in it')
+    return instances
