@@ -1,0 +1,359 @@
+"""The dashboard: a web page that shows a running planner and lets the people in the cell
+report what they did (``ros2 run andor_planner dashboard``).
+
+An rclpy node (named ``dashboard``) follows one planner node's latched documents and its
+events, and an aiohttp server in a thread of its own (andor_planner/web/server.py) serves
+the pages: ``/`` the live task, ``/agent/<name>`` a console for one agent (Done, Can't do it,
+Undo). What a page sends goes to the planner on its own topics and services, and the page
+shows the planner's answer.
+
+    dashboard --ros-args -p port:=8080 -p planner:=/andor_planner
+"""
+from __future__ import annotations
+
+from collections import deque
+from concurrent.futures import Future, InvalidStateError
+from dataclasses import dataclass
+import json
+import secrets
+import sys
+import threading
+import time
+from typing import Any, Optional
+
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+import rclpy
+import rclpy.logging
+from rclpy.node import Node
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from .interface import (ASSIGNMENTS, DEFAULT_PLANNER, EVENTS, EVENTS_QOS, FAILED_HYPERARCS,
+                        FEASIBLE, GET_PLAN, GRAPH_DOT, LATCHED_QOS, planner_topic,
+                        REPORT_QOS, RESET, SOLVED_HYPERARCS, SOLVED_NODES, UNDO)
+from .planner_node import ignore_late_interrupts, spin_until_shutdown
+
+NODE_NAME = 'dashboard'
+#: Events kept for the pages' logs (the newest).
+EVENTS_KEPT = 200
+#: How often the node looks whether the planner is there and what it subscribes to.
+WATCH_PERIOD = 0.5
+#: The topic each report kind goes on; the planner names it as the event's source.
+REPORT_TOPIC = {'node': SOLVED_NODES, 'hyperarc': SOLVED_HYPERARCS, 'failed': FAILED_HYPERARCS}
+LAYOUTS = ('auto', 'graphviz', 'structured')
+
+
+def _descriptor(description: str, integer_range: Optional[tuple[int, int]] = None
+                ) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=description, read_only=True)
+    if integer_range is not None:
+        descriptor.integer_range = [IntegerRange(from_value=integer_range[0],
+                                                 to_value=integer_range[1], step=1)]
+    return descriptor
+
+
+#: name -> (default, descriptor); all read-only (restart the dashboard to change them).
+PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
+    'planner': (DEFAULT_PLANNER, _descriptor(
+        'The planner node to show (its full name; its topics are under it).')),
+    'host': ('127.0.0.1', _descriptor(
+        'Address the web server binds to. Loopback by default; any other address needs the '
+        'token for every request that changes state.')),
+    'port': (8080, _descriptor('TCP port of the web server; 0: any free port (logged).',
+                               (0, 65535))),
+    'token': ('', _descriptor(
+        'Token for requests that change state (Authorization: Bearer <token>; pages take it '
+        'as ?token=). Empty: none on loopback, a random one (logged) on any other address.')),
+    'layout': ('auto', _descriptor(
+        'The picture: auto (Graphviz when installed, else a structured view), graphviz, or '
+        'structured.')),
+    'max_picture_items': (3000, _descriptor(
+        'Above this many nodes and hyper-arcs the page shows the structured view instead of '
+        'a Graphviz picture (layouts of huge graphs take minutes).', (1, 10_000_000))),
+}
+
+
+class DashboardConfigError(Exception):
+    """A parameter value the dashboard cannot run with."""
+
+
+@dataclass
+class _Waiting:
+    """A report sent from a page, waiting for the planner's event."""
+
+    source: str
+    name: str
+    graph: Optional[str]
+    future: Future
+
+
+def _settle(future: Future, value: Any) -> None:
+    """Give a future its result unless whoever waited for it gave up."""
+    if not future.done():
+        try:
+            future.set_result(value)
+        except InvalidStateError:   # cancelled meanwhile by a timed-out request
+            pass
+
+
+class DashboardNode(Node):
+    """Follows one planner node for the dashboard's pages, and reports for them.
+
+    Parameters (read-only, see `PARAMETERS`): planner, host, port, token, layout,
+    max_picture_items.
+
+    Subscriptions (std_msgs/String): <planner>/feasible, <planner>/assignments,
+    <planner>/graph_dot (latched: reliable, transient_local, depth 1), <planner>/events
+    (reliable, volatile). Publishers: <planner>/solved_nodes, <planner>/solved_hyperarcs,
+    <planner>/failed_hyperarcs (the planner's report QoS). Clients: <planner>/get_plan
+    (after every new revision), <planner>/undo, <planner>/reset.
+
+    It is the server's `PlannerLink`: `snapshot`, `report` and `trigger` may be called from
+    the web server's thread.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        self.planner = self._param('planner').rstrip('/') or DEFAULT_PLANNER
+        layout = self._param('layout')
+        if layout not in LAYOUTS:
+            raise DashboardConfigError(f'layout must be one of {", ".join(LAYOUTS)}, '
+                                       f'not {layout!r}')
+        self._lock = threading.Lock()
+        self._feasible: Optional[dict] = None
+        self._assignments: Optional[dict] = None
+        self._plan: Optional[dict] = None
+        self._dot: Optional[str] = None
+        self._events: deque[dict] = deque(maxlen=EVENTS_KEPT)
+        self._connected = False
+        self._failures_supported = False
+        self._waiting: list[_Waiting] = []
+        self._plan_in_flight = False
+        self._server = None
+
+        def topic(name: str) -> str:
+            return planner_topic(self.planner, name)
+
+        self.create_subscription(String, topic(FEASIBLE), self._on_feasible, LATCHED_QOS)
+        self.create_subscription(String, topic(ASSIGNMENTS), self._on_assignments,
+                                 LATCHED_QOS)
+        self.create_subscription(String, topic(GRAPH_DOT), self._on_dot, LATCHED_QOS)
+        self.create_subscription(String, topic(EVENTS), self._on_event, EVENTS_QOS)
+        self._report_pubs = {kind: self.create_publisher(String, topic(name), REPORT_QOS)
+                             for kind, name in REPORT_TOPIC.items()}
+        self._failed_topic = topic(FAILED_HYPERARCS)
+        self._feasible_topic = topic(FEASIBLE)
+        self._plan_client = self.create_client(Trigger, topic(GET_PLAN))
+        self._triggers = {UNDO: self.create_client(Trigger, topic(UNDO)),
+                          RESET: self.create_client(Trigger, topic(RESET))}
+        self.create_timer(WATCH_PERIOD, self._watch)
+
+    def _param(self, name: str):
+        return self.get_parameter(name).value
+
+    def attach(self, server) -> None:
+        """The web server to tell about every change."""
+        self._server = server
+
+    def _changed(self) -> None:
+        if self._server is not None:
+            self._server.changed()
+
+    # ------------------------------------------------------------------------------------
+    # what the planner publishes
+    def _decode(self, msg: String, what: str) -> Optional[dict]:
+        try:
+            doc = json.loads(msg.data)
+        except ValueError:
+            doc = None
+        if not isinstance(doc, dict):
+            self.get_logger().warning(f'{what}: not a JSON document; is {self.planner} an '
+                                      'andor_planner node?')
+            return None
+        return doc
+
+    def _on_feasible(self, msg: String) -> None:
+        doc = self._decode(msg, FEASIBLE)
+        if doc is None:
+            return
+        with self._lock:
+            self._feasible = doc
+            self._connected = True
+        self._changed()
+        self._request_plan()
+
+    def _on_assignments(self, msg: String) -> None:
+        doc = self._decode(msg, ASSIGNMENTS)
+        if doc is not None:
+            with self._lock:
+                self._assignments = doc
+            self._changed()
+
+    def _on_dot(self, msg: String) -> None:
+        with self._lock:
+            self._dot = msg.data
+        self._changed()
+
+    def _on_event(self, msg: String) -> None:
+        event = self._decode(msg, EVENTS)
+        if event is None:
+            return
+        event['received_at'] = time.time()
+        with self._lock:
+            self._events.append(event)
+            waiting = self._match(event)
+        if waiting is not None:
+            _settle(waiting.future, event)
+        self._changed()
+
+    def _match(self, event: dict) -> Optional[_Waiting]:
+        """The oldest report from a page that this event answers (same topic and name; the
+        same scope where the page named one)."""
+        self._waiting = [w for w in self._waiting if not w.future.done()]
+        for waiting in self._waiting:
+            if (waiting.source == event.get('source') and waiting.name == event.get('name')
+                    and waiting.graph in (None, event.get('graph'))):
+                self._waiting.remove(waiting)
+                return waiting
+        return None
+
+    def _request_plan(self) -> None:
+        """Ask for the plan of the latest revision, one request at a time."""
+        with self._lock:
+            revision = (self._feasible or {}).get('revision')
+            if (self._plan_in_flight or revision is None
+                    or (self._plan or {}).get('revision') == revision
+                    or not self._plan_client.service_is_ready()):
+                return
+            self._plan_in_flight = True
+        self._plan_client.call_async(Trigger.Request()).add_done_callback(self._on_plan)
+
+    def _on_plan(self, future) -> None:
+        try:
+            response = future.result()
+            plan = json.loads(response.message) if response is not None else None
+        except (ValueError, TypeError, Exception):  # noqa: B902 - a failed call is retried
+            plan = None
+        with self._lock:
+            self._plan_in_flight = False
+            if isinstance(plan, dict):
+                plan.pop('feasible', None)   # the page has it from ~/feasible
+                self._plan = plan
+        self._changed()
+        self._request_plan()   # a newer revision may have come in meanwhile
+
+    def _watch(self) -> None:
+        """Whether the planner is there, and whether it takes failure reports."""
+        connected = self.count_publishers(self._feasible_topic) > 0
+        failures = self.count_subscribers(self._failed_topic) > 0
+        with self._lock:
+            changed = (connected, failures) != (self._connected, self._failures_supported)
+            self._connected, self._failures_supported = connected, failures
+        if changed:
+            self._changed()
+        self._request_plan()
+
+    # ------------------------------------------------------------------------------------
+    # PlannerLink, called from the web server's thread
+    def snapshot(self) -> dict:
+        """The planner's latest documents (see `PlannerLink.snapshot`)."""
+        with self._lock:
+            return {'planner': self.planner, 'connected': self._connected,
+                    'failures_supported': self._failures_supported,
+                    'feasible': self._feasible, 'assignments': self._assignments,
+                    'plan': self._plan, 'events': list(self._events)[-100:],
+                    'dot': self._dot}
+
+    def report(self, kind: str, item: dict) -> Future:
+        """Publish one report item; the future gets the planner's event for it."""
+        from ..web.server import PlannerUnavailable
+        publisher = self._report_pubs[kind]
+        if publisher.get_subscription_count() == 0:
+            if kind == 'failed':
+                raise PlannerUnavailable(f'{self.planner} does not take failure reports '
+                                         f'(nothing subscribes to {publisher.topic_name})')
+            raise PlannerUnavailable(f'no planner listens on {publisher.topic_name}')
+        future: Future = Future()
+        with self._lock:
+            self._waiting.append(_Waiting(REPORT_TOPIC[kind], item['name'], item.get('graph'),
+                                          future))
+        publisher.publish(String(data=json.dumps(item)))
+        return future
+
+    def trigger(self, service: str) -> Future:
+        """Call the planner's undo or reset; the future gets (success, event)."""
+        from ..web.server import PlannerUnavailable
+        client = self._triggers[service]
+        if not client.service_is_ready():
+            raise PlannerUnavailable(f'{client.srv_name} is not offered')
+        result: Future = Future()
+
+        def answered(call) -> None:
+            try:
+                response = call.result()
+                event = json.loads(response.message)
+            except Exception as err:  # noqa: B902 - told to the page, not raised here
+                event = {'accepted': False, 'reason': f'{service} failed: {err}'}
+                response = None
+            _settle(result, (bool(response is not None and response.success), event))
+
+        client.call_async(Trigger.Request()).add_done_callback(answered)
+        return result
+
+
+def _server_settings(node: DashboardNode) -> dict:
+    """Host, port, token, layout of the web server, the token made where one is needed."""
+    from ..web.server import is_loopback
+    host, token = node._param('host'), node._param('token')
+    if not token and not is_loopback(host):
+        token = secrets.token_urlsafe(16)
+    return {'host': host, 'port': node._param('port'), 'token': token,
+            'layout': node._param('layout'),
+            'max_picture_items': node._param('max_picture_items')}
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Run the dashboard until SIGINT/SIGTERM; exit 1 when it cannot serve."""
+    logger = rclpy.logging.get_logger(NODE_NAME)
+    try:
+        from ..web.server import DashboardServer
+    except ModuleNotFoundError as err:
+        logger.fatal(f'the dashboard needs the {err.name} Python package: pip install aiohttp '
+                     '(or apt-get install python3-aiohttp)')
+        return 1
+    rclpy.init(args=args)
+    try:
+        node = DashboardNode()
+    except DashboardConfigError as err:
+        logger.fatal(f'not started: {err}')
+        rclpy.try_shutdown()
+        return 1
+    except KeyboardInterrupt:
+        ignore_late_interrupts()
+        rclpy.try_shutdown()
+        return 0
+    settings = _server_settings(node)
+    server = DashboardServer(node, log=node.get_logger().info, **settings)
+    node.attach(server)
+    try:
+        server.start()
+    except OSError as err:
+        node.get_logger().fatal(f'cannot serve on {settings["host"]}:{settings["port"]}: '
+                                f'{err.strerror or err}; choose another with -p port:=N '
+                                '(-p host:=ADDRESS)')
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 1
+    query = f'?token={settings["token"]}' if settings['token'] else ''
+    node.get_logger().info(f'dashboard of {node.planner} on {server.url}{query} '
+                           f'(agents\' consoles: {server.url}agent/<name>{query})')
+    try:
+        return spin_until_shutdown(node, lambda: rclpy.spin(node))
+    finally:
+        server.stop()
+
+
+if __name__ == '__main__':
+    sys.exit(main())
