@@ -15,7 +15,6 @@ from collections import deque
 from concurrent.futures import Future, InvalidStateError
 from dataclasses import dataclass
 import json
-import secrets
 import sys
 import threading
 import time
@@ -234,7 +233,7 @@ class DashboardNode(Node):
         try:
             response = future.result()
             plan = json.loads(response.message) if response is not None else None
-        except (ValueError, TypeError, Exception):  # noqa: B902 - a failed call is retried
+        except Exception:  # noqa: B902 - a failed call (or a bad answer) is asked again
             plan = None
         with self._lock:
             self._plan_in_flight = False
@@ -305,13 +304,12 @@ class DashboardNode(Node):
 
 def _server_settings(node: DashboardNode) -> dict:
     """Host, port, token, layout of the web server, the token made where one is needed."""
-    from ..web.server import is_loopback
-    host, token = node._param('host'), node._param('token')
-    if not token and not is_loopback(host):
-        token = secrets.token_urlsafe(16)
-    return {'host': host, 'port': node._param('port'), 'token': token,
-            'layout': node._param('layout'),
-            'max_picture_items': node._param('max_picture_items')}
+    from ..web.server import server_token
+    host = node.get_parameter('host').value
+    return {'host': host, 'port': node.get_parameter('port').value,
+            'token': server_token(host, node.get_parameter('token').value),
+            'layout': node.get_parameter('layout').value,
+            'max_picture_items': node.get_parameter('max_picture_items').value}
 
 
 def main(args: Optional[list[str]] = None) -> int:

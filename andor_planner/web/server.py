@@ -25,6 +25,7 @@ import hmac
 from importlib import resources
 import ipaddress
 import json
+import secrets
 import threading
 import time
 from typing import Any, Callable, Optional, Protocol
@@ -71,6 +72,14 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+def server_token(host: str, token: str) -> str:
+    """The token requests that change state must carry: the one given; where none is given,
+    none on loopback and a new random one on any other address."""
+    if token or is_loopback(host):
+        return token
+    return secrets.token_urlsafe(16)
 
 
 class RequestError(Exception):
@@ -272,6 +281,11 @@ class DashboardServer:
             return web.json_response({'error': str(err)}, status=err.status)
         except PlannerUnavailable as err:
             return web.json_response({'error': str(err)}, status=503)
+        except web.HTTPException as err:
+            if err.status < 400 or not request.path.startswith('/api/'):
+                raise
+            # aiohttp's own refusals (body too large, wrong method) as JSON, like ours.
+            return web.json_response({'error': err.text or err.reason}, status=err.status)
 
     def _page(self, name: str):
         async def page(request: web.Request) -> web.Response:
