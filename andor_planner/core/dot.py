@@ -261,3 +261,41 @@ def read_dot(text: str) -> list[DrawnInstance]:
     if not instances and text.strip():
         raise ValueError('not a DOT text written by andor_planner: no graph instance in it')
     return instances
+
+
+_ITEM_ID = re.compile(r'\s*([na]\d+)[ ;]')
+_EDGE_ENDS = re.compile(r'\s*([na]\d+) -> ([na]\d+)')
+
+
+def fold_inactive(text: str) -> tuple[str, int]:
+    """A `to_dot` text without the clusters of inactive lower instances (nor the edges to
+    their items), and how many were left out: a big hierarchy drawn with only what is
+    active reads far better (the top graph is always active)."""
+    out: list[str] = []
+    dropped: set[str] = set()
+    folded = 0
+    block: Optional[list[str]] = None
+    for line in text.splitlines():
+        if block is None and _CLUSTER.match(line):
+            block = [line]
+            continue
+        if block is not None:
+            block.append(line)
+            if line != '  }':
+                continue
+            if any(_SETTING.match(b) and 'andor-instance inactive' in b for b in block):
+                folded += 1
+                dropped.update(m.group(1) for b in block[1:]
+                               if (m := _ITEM_ID.match(b)) is not None)
+            else:
+                out.extend(block)
+            block = None
+            continue
+        out.append(line)
+    if block is not None:
+        out.extend(block)
+    # The edges inside a folded cluster went with it; those from outside go now.
+    out = [line for line in out
+           if (m := _EDGE_ENDS.match(line)) is None
+           or (m.group(1) not in dropped and m.group(2) not in dropped)]
+    return '\n'.join(out) + '\n', folded

@@ -27,6 +27,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from ..web.picture import FOLDS, LAYOUTS
 from .interface import (ASSIGNMENTS, DEFAULT_PLANNER, EVENTS, EVENTS_QOS, FAILED_HYPERARCS,
                         FEASIBLE, GET_PLAN, GRAPH_DOT, LATCHED_QOS, planner_topic,
                         REPORT_QOS, RESET, SOLVED_HYPERARCS, SOLVED_NODES, UNDO)
@@ -39,7 +40,6 @@ EVENTS_KEPT = 200
 WATCH_PERIOD = 0.5
 #: The topic each report kind goes on; the planner names it as the event's source.
 REPORT_TOPIC = {'node': SOLVED_NODES, 'hyperarc': SOLVED_HYPERARCS, 'failed': FAILED_HYPERARCS}
-LAYOUTS = ('auto', 'graphviz', 'structured')
 
 
 def _descriptor(description: str, integer_range: Optional[tuple[int, int]] = None
@@ -66,6 +66,9 @@ PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     'layout': ('auto', _descriptor(
         'The picture: auto (Graphviz when installed, else a structured view), graphviz, or '
         'structured.')),
+    'fold_inactive': ('auto', _descriptor(
+        'Leave the inactive lower graphs out of the Graphviz picture: auto (in hierarchies of '
+        'more than 12 graph instances), always, never. The structured view shows them all.')),
     'max_picture_items': (3000, _descriptor(
         'Above this many nodes and hyper-arcs the page shows the structured view instead of '
         'a Graphviz picture (layouts of huge graphs take minutes).', (1, 10_000_000))),
@@ -99,7 +102,7 @@ class DashboardNode(Node):
     """Follows one planner node for the dashboard's pages, and reports for them.
 
     Parameters (read-only, see `PARAMETERS`): planner, host, port, token, layout,
-    max_picture_items.
+    fold_inactive, max_picture_items.
 
     Subscriptions (std_msgs/String): <planner>/feasible, <planner>/assignments,
     <planner>/graph_dot (latched: reliable, transient_local, depth 1), <planner>/events
@@ -116,10 +119,10 @@ class DashboardNode(Node):
         for name, (default, descriptor) in PARAMETERS.items():
             self.declare_parameter(name, default, descriptor)
         self.planner = self._param('planner').rstrip('/') or DEFAULT_PLANNER
-        layout = self._param('layout')
-        if layout not in LAYOUTS:
-            raise DashboardConfigError(f'layout must be one of {", ".join(LAYOUTS)}, '
-                                       f'not {layout!r}')
+        for name, allowed in (('layout', LAYOUTS), ('fold_inactive', FOLDS)):
+            if self._param(name) not in allowed:
+                raise DashboardConfigError(f'{name} must be one of {", ".join(allowed)}, '
+                                           f'not {self._param(name)!r}')
         self._lock = threading.Lock()
         self._feasible: Optional[dict] = None
         self._assignments: Optional[dict] = None
@@ -127,6 +130,7 @@ class DashboardNode(Node):
         self._dot: Optional[str] = None
         self._events: deque[dict] = deque(maxlen=EVENTS_KEPT)
         self._connected = False
+        self._events_connected = False
         self._failures_supported = False
         self._waiting: list[_Waiting] = []
         self._plan_in_flight = False
@@ -144,6 +148,7 @@ class DashboardNode(Node):
                              for kind, name in REPORT_TOPIC.items()}
         self._failed_topic = topic(FAILED_HYPERARCS)
         self._feasible_topic = topic(FEASIBLE)
+        self._events_topic = topic(EVENTS)
         self._plan_client = self.create_client(Trigger, topic(GET_PLAN))
         self._triggers = {UNDO: self.create_client(Trigger, topic(UNDO)),
                           RESET: self.create_client(Trigger, topic(RESET))}
@@ -244,12 +249,16 @@ class DashboardNode(Node):
         self._request_plan()   # a newer revision may have come in meanwhile
 
     def _watch(self) -> None:
-        """Whether the planner is there, and whether it takes failure reports."""
+        """Whether the planner is there (its state, its events), and whether it takes
+        failure reports."""
         connected = self.count_publishers(self._feasible_topic) > 0
+        events = self.count_publishers(self._events_topic) > 0
         failures = self.count_subscribers(self._failed_topic) > 0
         with self._lock:
-            changed = (connected, failures) != (self._connected, self._failures_supported)
-            self._connected, self._failures_supported = connected, failures
+            now = (connected, events, failures)
+            changed = now != (self._connected, self._events_connected,
+                              self._failures_supported)
+            self._connected, self._events_connected, self._failures_supported = now
         if changed:
             self._changed()
         self._request_plan()
@@ -260,6 +269,7 @@ class DashboardNode(Node):
         """The planner's latest documents (see `PlannerLink.snapshot`)."""
         with self._lock:
             return {'planner': self.planner, 'connected': self._connected,
+                    'events_connected': self._events_connected,
                     'failures_supported': self._failures_supported,
                     'feasible': self._feasible, 'assignments': self._assignments,
                     'plan': self._plan, 'events': list(self._events)[-100:],
@@ -309,7 +319,8 @@ def _server_settings(node: DashboardNode) -> dict:
     return {'host': host, 'port': node.get_parameter('port').value,
             'token': server_token(host, node.get_parameter('token').value),
             'layout': node.get_parameter('layout').value,
-            'max_picture_items': node.get_parameter('max_picture_items').value}
+            'max_picture_items': node.get_parameter('max_picture_items').value,
+            'fold_inactive': node.get_parameter('fold_inactive').value}
 
 
 def main(args: Optional[list[str]] = None) -> int:

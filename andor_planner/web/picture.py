@@ -13,9 +13,12 @@ import shutil
 import subprocess
 from typing import Optional
 
-from ..core.dot import DrawnInstance, read_dot
+from ..core.dot import DrawnInstance, fold_inactive, read_dot
 
 LAYOUTS = ('auto', 'graphviz', 'structured')
+FOLDS = ('auto', 'always', 'never')
+#: fold_inactive:=auto folds the inactive lower graphs of hierarchies bigger than this.
+FOLD_ABOVE_INSTANCES = 12
 #: A layout that takes longer than this is abandoned for the structured view.
 DOT_TIMEOUT = 60.0
 
@@ -63,10 +66,15 @@ def _structured(instances: list[DrawnInstance]) -> list[dict]:
     return [asdict(instance) for instance in instances]
 
 
-def draw(dot_text: str, layout: str = 'auto', max_items: int = 3000) -> Picture:
-    """The picture of one ``~/graph_dot`` text, laid out as `layout` asks where it can be."""
+def draw(dot_text: str, layout: str = 'auto', max_items: int = 3000,
+         fold: str = 'auto') -> Picture:
+    """The picture of one ``~/graph_dot`` text, laid out as `layout` asks where it can be;
+    `fold` says whether a Graphviz picture leaves out the inactive lower graphs ('auto':
+    in hierarchies of more than FOLD_ABOVE_INSTANCES instances)."""
     if layout not in LAYOUTS:
         raise ValueError(f'layout must be one of {", ".join(LAYOUTS)}, not {layout!r}')
+    if fold not in FOLDS:
+        raise ValueError(f'fold must be one of {", ".join(FOLDS)}, not {fold!r}')
     try:
         instances = read_dot(dot_text)
     except ValueError as err:
@@ -74,21 +82,30 @@ def draw(dot_text: str, layout: str = 'auto', max_items: int = 3000) -> Picture:
                        instances=[])
     items = sum(len(instance.items) for instance in instances)
     version = graphviz_version()
+    drawn, folded = dot_text, 0
+    if fold == 'always' or (fold == 'auto' and len(instances) > FOLD_ABOVE_INSTANCES):
+        drawn, folded = fold_inactive(dot_text)
+    drawn_items = items - sum(len(i.items) for i in instances if not i.active) if folded \
+        else items
     if layout == 'structured':
         note = 'structured view (the dashboard runs with layout:=structured)'
     elif version is None:
         note = ('structured view: Graphviz is not installed where the dashboard runs '
                 '(apt-get install graphviz gives the picture)')
-    elif items > max_items:
-        note = (f'structured view: {items} items is more than max_picture_items '
+    elif drawn_items > max_items:
+        note = (f'structured view: {drawn_items} items is more than max_picture_items '
                 f'({max_items}) for a picture')
     else:
         try:
-            svg = render_svg(dot_text)
+            svg = render_svg(drawn)
         except (OSError, subprocess.SubprocessError) as err:
             detail = getattr(err, 'stderr', b'') or b''
             note = (f'structured view: Graphviz failed ({type(err).__name__}'
                     f'{": " + detail.decode(errors="replace").strip() if detail else ""})')
         else:
-            return Picture('graphviz', f'laid out by Graphviz dot {version}', items, svg=svg)
+            note = f'laid out by Graphviz dot {version}'
+            if folded:
+                note += (f'; {folded} inactive lower graph{"s" if folded > 1 else ""} left out '
+                         '(fold_inactive:=never draws them)')
+            return Picture('graphviz', note, items, svg=svg)
     return Picture('structured', note, items, instances=_structured(instances))

@@ -53,8 +53,9 @@ class PlannerLink(Protocol):
     """What the server needs from the ROS side."""
 
     def snapshot(self) -> dict:
-        """The planner's latest documents: planner, connected, failures_supported,
-        feasible, assignments, plan, events (oldest first) and dot (text or None)."""
+        """The planner's latest documents: planner, connected, events_connected,
+        failures_supported, feasible, assignments, plan, events (oldest first) and dot
+        (text or None)."""
 
     def report(self, kind: str, item: dict) -> 'Future[dict]':
         """Send one report; the future gets the planner's event. Raises PlannerUnavailable."""
@@ -129,13 +130,14 @@ class DashboardServer:
 
     def __init__(self, link: PlannerLink, host: str = '127.0.0.1', port: int = 8080, *,
                  token: str = '', layout: str = 'auto', max_picture_items: int = 3000,
-                 log: Callable[[str], None] = print):
+                 fold_inactive: str = 'auto', log: Callable[[str], None] = print):
         self.link = link
         self.host = host
         self.port = port
         self.token = token
         self.layout = layout
         self.max_picture_items = max_picture_items
+        self.fold_inactive = fold_inactive
         self._log = log
         self._static = _static_files()
         self._sockets: set[web.WebSocketResponse] = set()
@@ -244,7 +246,7 @@ class DashboardServer:
         try:
             while dot is not None and dot != self._picture_dot:
                 picture = await self._loop.run_in_executor(
-                    None, draw, dot, self.layout, self.max_picture_items)
+                    None, draw, dot, self.layout, self.max_picture_items, self.fold_inactive)
                 self._picture, self._picture_dot = picture, dot
                 self._send_all(json.dumps({'type': 'picture', 'picture': picture.as_json()}))
                 dot = self.link.snapshot().get('dot')

@@ -227,11 +227,15 @@ class Cell:
         return get_json(self.url + 'api/state')
 
     def wait_dashboard_sees(self, revision: int) -> dict:
-        """Wait until the dashboard's /api/state shows at least `revision`."""
-        return wait_until(lambda: (lambda s: s if s['connected'] and s['feasible'] and
-                                   s['feasible']['revision'] >= revision else None)(
-                                       self.state()),
-                          f'the dashboard to show revision {revision}')
+        """Wait until the dashboard's /api/state shows at least `revision` and it hears the
+        planner's events; return that state."""
+        def seen() -> Optional[dict]:
+            state = self.state()
+            feasible = state['feasible']
+            return state if (state['connected'] and state['events_connected'] and feasible
+                             and feasible['revision'] >= revision) else None
+
+        return wait_until(seen, f'the dashboard to show revision {revision}')
 
     def close(self) -> None:
         if self._spinner is not None:

@@ -14,7 +14,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from andor_planner.core.dot import read_dot, STATE_COLOURS, to_dot
+from andor_planner.core.dot import fold_inactive, read_dot, STATE_COLOURS, to_dot
 from andor_planner.core.generate import write_table
 from andor_planner.core.graph import load_graph
 from andor_planner.core.planner import FEASIBLE, HYPERARC, NODE, Planner, SOLVED
@@ -163,3 +163,33 @@ def test_read_dot_gives_back_every_item_state_agent_and_cost(tmp_path, hierarchi
 def test_read_dot_refuses_text_it_did_not_write():
     with pytest.raises(ValueError, match='not a DOT text written by andor_planner'):
         read_dot('digraph x { a -> b; }')
+
+
+def test_fold_inactive_leaves_out_the_inactive_lower_graphs(tmp_path):
+    top = write_table(str(tmp_path), 3, hierarchical=True)
+    planner = Planner(load_graph(top))
+    lower = [i.scope for i in planner.graph.instances[1:]]
+
+    def drawn_scopes(text: str) -> set[str]:
+        """The scope of every cluster and item in the SVG Graphviz makes of the text."""
+        scopes = set()
+        for key in groups(render_svg(text)):
+            if not key.startswith(('graph:', 'node:', 'hyperarc:')):
+                continue
+            kind, _, rest = key.partition(':')
+            scopes.add(rest if kind == 'graph' else rest.rpartition(':')[0])
+        return scopes
+
+    text, folded = fold_inactive(to_dot(planner))
+    assert folded == 3 and drawn_scopes(text) == {'TableAssembly'}
+    assert 'legend' in groups(render_svg(text))
+    assert 'refines' not in text          # the edges to the folded graphs went with them
+
+    # Once leg 1's lower graph is active, it is drawn, with its edges; the others are not.
+    while not planner.instance_active(1):
+        item, _ = min(planner.feasible(), key=lambda pair: (pair[1], pair[0].kind != 'node'))
+        assert planner.report(item.kind, item.name, item.scope).accepted
+    text, folded = fold_inactive(to_dot(planner))
+    assert folded == 2 and drawn_scopes(text) == {'TableAssembly', lower[0]}
+    assert text.count('refines') == 1
+    assert read_dot(text)[1].items == read_dot(to_dot(planner))[1].items

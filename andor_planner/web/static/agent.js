@@ -15,7 +15,12 @@
   function sameArc(a, b) { return a && b && a.graph === b.graph && a.name === b.name; }
 
   function where(graph) {
-    return scopeParts(graph).map((part) => el('span', { class: 'crumb', text: part }));
+    const crumbs = [];
+    for (const part of scopeParts(graph)) {
+      if (crumbs.length) crumbs.push(el('span', { class: 'sep', text: ' › ' }));
+      crumbs.push(el('span', { class: 'crumb', text: part }));
+    }
+    return crumbs;
   }
 
   function report(arc, kind, reason) {
@@ -40,6 +45,8 @@
     $('cant').disabled = busy || !connected || !action || !(latest && latest.failures_supported);
     $('cant-hint').hidden = !latest || !latest.connected || latest.failures_supported || !action;
     $('undo').disabled = busy || !connected;
+    // Nothing to do: no buttons to press (they come back with the next action).
+    $('action-buttons').hidden = !action;
   }
 
   function renderAction(state) {
@@ -102,7 +109,7 @@
     const rows = Object.entries(assignments).filter(([other]) => other !== agent).map(([other, arc]) =>
       el('li', {}, agentTag(other, 'human'),
         el('span', { class: 'grow' }, arc ? el('span', { class: 'name', text: arc.name }) : el('span', { class: 'empty', text: 'nothing to do now' }),
-          arc ? el('div', { class: 'scope', text: arc.graph }) : null)));
+          arc ? el('div', { class: 'scope', text: scopeParts(arc.graph).join(' › ') }) : null)));
     fillList($('others'), rows, 20, 'no other agents');
   }
 

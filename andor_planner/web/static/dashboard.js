@@ -6,6 +6,7 @@
   const LIMIT = 200;
   let latest = null;
   let zoom = null;   // null: fit to the pane; else a scale of the natural size
+  let focused = false;
 
   function itemKey(kind, graph, name) { return `${kind}:${graph}:${name}`; }
   function readable(scope) { return Andor.scopeParts(scope).join(' › '); }
@@ -121,6 +122,32 @@
     return svg.getBoundingClientRect().width / naturalSize(svg)[0];
   }
 
+  /** Scroll the picture so that `node` is in the middle of the pane. */
+  function centre(node) {
+    const box = $('picture');
+    const pane = box.getBoundingClientRect();
+    const rect = node.getBoundingClientRect();
+    box.scrollLeft += rect.left - pane.left - (box.clientWidth - rect.width) / 2;
+    box.scrollTop += rect.top - pane.top - (box.clientHeight - rect.height) / 2;
+  }
+
+  /** The first time a picture too big to read whole is shown: readable size, around the first
+   * agent's next action (else the first feasible item). */
+  function focusFirstPicture() {
+    const svg = $('picture').querySelector('svg');
+    if (focused || !svg || !latest) return;
+    focused = true;
+    if (zoom !== null || currentScale() >= 0.45) return;
+    const assignments = (latest.assignments && latest.assignments.assignments) || {};
+    const targets = Object.values(assignments).filter(Boolean)
+      .map((arc) => itemKey('hyperarc', arc.graph, arc.name))
+      .concat(((latest.feasible && latest.feasible.feasible) || []).map((i) => itemKey(i.kind, i.graph, i.name)));
+    const node = targets.map((id) => document.getElementById(id)).find((n) => n && svg.contains(n));
+    zoom = 0.75;   // Graphviz's own size (points as pixels): 10 px labels
+    applyZoom();
+    if (node) centre(node);
+  }
+
   function renderSvg(picture) {
     const box = $('picture');
     box.innerHTML = picture.svg;   // made by Graphviz from the planner's DOT (text escaped)
@@ -187,6 +214,7 @@
     else renderStructured(picture);
     [box.scrollLeft, box.scrollTop] = keep;
     if (latest) markPicture(latest);
+    if (picture.layout === 'graphviz') focusFirstPicture();
   }
 
   function renderState(state) {
@@ -201,6 +229,7 @@
     renderPlan(state);
     renderEvents(state);
     markPicture(state);
+    focusFirstPicture();
     if (state.feasible) Andor.markApplied(state.feasible.revision);
   }
 
