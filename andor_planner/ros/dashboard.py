@@ -54,7 +54,8 @@ def _descriptor(description: str, integer_range: Optional[tuple[int, int]] = Non
 #: name -> (default, descriptor); all read-only (restart the dashboard to change them).
 PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     'planner': (DEFAULT_PLANNER, _descriptor(
-        'The planner node to show (its full name; its topics are under it).')),
+        'The planner node to show: its full name (its topics are under it), or a name '
+        'relative to the dashboard\'s namespace.')),
     'host': ('127.0.0.1', _descriptor(
         'Address the web server binds to. Loopback by default; any other address needs the '
         'token for every request that changes state.')),
@@ -118,7 +119,10 @@ class DashboardNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         for name, (default, descriptor) in PARAMETERS.items():
             self.declare_parameter(name, default, descriptor)
-        self.planner = self._param('planner').rstrip('/') or DEFAULT_PLANNER
+        planner = self._param('planner').rstrip('/') or DEFAULT_PLANNER
+        if not planner.startswith('/'):    # relative: in the dashboard's own namespace
+            planner = f'{self.get_namespace().rstrip("/")}/{planner}'
+        self.planner = planner
         for name, allowed in (('layout', LAYOUTS), ('fold_inactive', FOLDS)):
             if self._param(name) not in allowed:
                 raise DashboardConfigError(f'{name} must be one of {", ".join(allowed)}, '

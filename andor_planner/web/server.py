@@ -219,6 +219,11 @@ class DashboardServer:
             self._loop.run_forever()
         finally:
             self._loop.run_until_complete(runner.cleanup())
+            # A redraw or a push still under way is dropped with the server.
+            pending = asyncio.all_tasks(self._loop)
+            for task in pending:
+                task.cancel()
+            self._loop.run_until_complete(asyncio.gather(*pending, return_exceptions=True))
             self._loop.close()
 
     async def _close_sockets(self, app: web.Application) -> None:

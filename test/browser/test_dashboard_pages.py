@@ -289,7 +289,8 @@ def test_latency_from_the_planners_publication_to_the_page(cell, artefacts):
 
     report = (f'dashboard latency, planner publication of ~/feasible (DDS source timestamp) '
               f'to the page: {len(samples)} updates; DOM updated: {figures(samples)}; '
-              f'painted: {figures(painted)}')
+              f'painted: {figures(painted)}; each (ms): '
+              + ' '.join(f'{v * 1000:.0f}' for v in samples))
     print('\n' + report)
     os.makedirs(artefacts, exist_ok=True)
     with open(os.path.join(artefacts, 'latency.txt'), 'w', encoding='utf-8') as stream:
