@@ -22,6 +22,7 @@ from typing import Any, Optional
 
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy.exceptions import NameValidationException, ParameterException
 import rclpy.logging
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -116,17 +117,9 @@ class DashboardNode(Node):
     """
 
     def __init__(self, **kwargs):
+        """Declare the parameters and follow the planner they name. Raises
+        DashboardConfigError (leaving nothing behind) on a value it cannot use."""
         super().__init__(NODE_NAME, **kwargs)
-        for name, (default, descriptor) in PARAMETERS.items():
-            self.declare_parameter(name, default, descriptor)
-        planner = self._param('planner').rstrip('/') or DEFAULT_PLANNER
-        if not planner.startswith('/'):    # relative: in the dashboard's own namespace
-            planner = f'{self.get_namespace().rstrip("/")}/{planner}'
-        self.planner = planner
-        for name, allowed in (('layout', LAYOUTS), ('fold_inactive', FOLDS)):
-            if self._param(name) not in allowed:
-                raise DashboardConfigError(f'{name} must be one of {", ".join(allowed)}, '
-                                           f'not {self._param(name)!r}')
         self._lock = threading.Lock()
         self._feasible: Optional[dict] = None
         self._assignments: Optional[dict] = None
@@ -139,11 +132,38 @@ class DashboardNode(Node):
         self._waiting: list[_Waiting] = []
         self._plan_in_flight = False
         self._server = None
+        try:
+            self.planner = self._configure()
+            self._create_endpoints()
+        except BaseException:
+            self.destroy_node()
+            raise
 
+    def _configure(self) -> str:
+        """Declare and check the parameters; return the planner's full name."""
+        try:
+            for name, (default, descriptor) in PARAMETERS.items():
+                self.declare_parameter(name, default, descriptor)
+        except ParameterException as err:   # a wrong type or a value out of range
+            raise DashboardConfigError(str(err)) from None
+        for name, allowed in (('layout', LAYOUTS), ('fold_inactive', FOLDS)):
+            if self._param(name) not in allowed:
+                raise DashboardConfigError(f'{name} must be one of {", ".join(allowed)}, '
+                                           f'not {self._param(name)!r}')
+        planner = self._param('planner').rstrip('/') or DEFAULT_PLANNER
+        if not planner.startswith('/'):    # relative: in the dashboard's own namespace
+            planner = f'{self.get_namespace().rstrip("/")}/{planner}'
+        return planner
+
+    def _create_endpoints(self) -> None:
         def topic(name: str) -> str:
             return planner_topic(self.planner, name)
 
-        self.create_subscription(String, topic(FEASIBLE), self._on_feasible, LATCHED_QOS)
+        try:
+            self.create_subscription(String, topic(FEASIBLE), self._on_feasible, LATCHED_QOS)
+        except NameValidationException as err:
+            raise DashboardConfigError(f'planner {self.planner!r} is not a node name: '
+                                       f'{err}') from None
         self.create_subscription(String, topic(ASSIGNMENTS), self._on_assignments,
                                  LATCHED_QOS)
         self.create_subscription(String, topic(GRAPH_DOT), self._on_dot, LATCHED_QOS)

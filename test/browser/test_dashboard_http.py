@@ -13,7 +13,7 @@ import pytest
 
 from andor_planner.web.server import is_loopback, server_token
 
-from dashboard_harness import Cell, get_json, post_json, TIMEOUT, wait_until
+from dashboard_harness import Cell, entry_point, get_json, post_json, TIMEOUT, wait_until
 
 LEG1 = 'TableAssembly:h1:ConnectLegPlate'
 
@@ -189,3 +189,28 @@ def test_ros2_run_starts_the_dashboard_through_its_installed_wrapper(cell):
     cell.dashboard.terminate()
     assert cell.dashboard.wait(timeout=TIMEOUT) == 0
     assert 'Traceback' not in cell.log(cell.dashboard)
+
+
+def test_a_port_in_use_stops_the_dashboard_with_a_message(cell):
+    cell.start_dashboard()
+    port = cell.url.rstrip('/').rsplit(':', 1)[1]
+    second = cell.start_process('second', entry_point('dashboard') + [
+        '--ros-args', '-p', f'port:={port}'])
+    assert second.wait(timeout=TIMEOUT * 2) == 1
+    log = cell.log(second)
+    assert f'cannot serve on 127.0.0.1:{port}' in log and '-p port:=N' in log, log
+    assert 'Traceback' not in log
+
+
+@pytest.mark.parametrize('parameter, message', [
+    ('layout:=pretty', 'layout must be one of auto, graphviz, structured'),
+    ('port:=http', "expecting type 'INTEGER'"),
+    ('port:=70000', 'out of range'),
+    ('planner:=/no planner', "planner '/no planner' is not a node name"),
+])
+def test_a_bad_parameter_stops_the_dashboard_with_a_message(cell, parameter, message):
+    bad = cell.start_process('bad', entry_point('dashboard') + ['--ros-args', '-p', parameter])
+    assert bad.wait(timeout=TIMEOUT * 2) == 1
+    log = cell.log(bad)
+    assert message in log and 'not started' in log, log
+    assert 'Traceback' not in log
