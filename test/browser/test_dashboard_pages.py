@@ -325,7 +325,7 @@ def test_screenshot_of_a_20_leg_hierarchical_table(cell, artefacts, tmp_path):
     top = write_table(str(tmp_path / 'table20'), 20, hierarchical=True)
     start(cell, f'graph_file:={top}')
     watcher = cell.watcher
-    play(watcher, 12)
+    play(watcher, 29)     # the leaves, the plate, legs 1 and 2: the robot is at leg 3
     with chromium() as driver:
         open_page(driver, cell)
         if graphviz_expected():
