@@ -252,6 +252,8 @@ class DashboardServer:
             while dot is not None and dot != self._picture_dot:
                 picture = await self._loop.run_in_executor(
                     None, draw, dot, self.layout, self.max_picture_items, self.fold_inactive)
+                if self._picture is None or picture.layout != self._picture.layout:
+                    self._log(f'picture: {picture.note}')
                 self._picture, self._picture_dot = picture, dot
                 self._send_all(json.dumps({'type': 'picture', 'picture': picture.as_json()}))
                 dot = self.link.snapshot().get('dot')

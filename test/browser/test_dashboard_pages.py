@@ -111,6 +111,11 @@ def test_the_task_page_shows_the_planners_feasible_items_and_picture(cell):
         assert not event['accepted']
         wait_until(lambda: event['reason'] in text(driver, 'events'), 'the rejection')
 
+        # Everything the page loaded came from the dashboard itself.
+        loaded = driver.execute_script(
+            "return performance.getEntriesByType('resource').map(e => e.name);")
+        assert loaded and all(name.startswith(cell.url) for name in loaded), loaded
+
 
 def test_done_on_the_robots_console_moves_the_planner_and_the_page(cell):
     start(cell)

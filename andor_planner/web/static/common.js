@@ -58,13 +58,6 @@ const Andor = (() => {
     return parts;
   }
 
-  /** The human agent's name, guessed from the plan's and feasible set's human_needed. */
-  function humanOf(state) {
-    const assignments = state.assignments && state.assignments.assignments;
-    if (assignments && 'human' in assignments) return 'human';
-    return null;
-  }
-
   async function post(path, body) {
     const headers = { 'Content-Type': 'application/json' };
     if (token) headers.Authorization = `Bearer ${token}`;
@@ -181,7 +174,7 @@ const Andor = (() => {
   }
 
   return {
-    el, $, fillList, cost, agentTag, scopeParts, humanOf, post, eventSummary, showAnswer,
+    el, $, fillList, cost, agentTag, scopeParts, post, eventSummary, showAnswer,
     markApplied, showStatus, showProgress, connect, token,
   };
 })();
