@@ -193,3 +193,21 @@ def test_fold_inactive_leaves_out_the_inactive_lower_graphs(tmp_path):
     assert folded == 2 and drawn_scopes(text) == {'TableAssembly', lower[0]}
     assert text.count('refines') == 1
     assert read_dot(text)[1].items == read_dot(to_dot(planner))[1].items
+
+
+def test_blocked_arcs_and_absent_agents_are_drawn_as_such():
+    planner = Planner(load_graph(EXAMPLE))
+    for kind, name in [(NODE, 'Plate_initialPose'), (NODE, 'Leg1_initialPose'),
+                       (HYPERARC, 'h0'), (NODE, 'Plate_assemblyPose')]:
+        assert planner.report(kind, name).accepted
+    assert planner.report_failure('h2', LEG1, reason='grasp slipped').accepted
+    assert planner.set_availability('human', False, 'on a call').accepted
+    drawn = groups(render_svg(to_dot(planner)))
+    failed = drawn[f'hyperarc:{LEG1}:h2']
+    assert 'state-blocked' in failed.get('class')
+    assert texts(failed) == ['h2', 'robot', 'failed: grasp slipped']
+    away = drawn[f'hyperarc:{LEG1}:h5_human']
+    assert 'state-blocked' in away.get('class') and texts(away)[-1] == 'human away'
+    shape = next(e for e in failed if e.tag == f'{SVG}polygon')
+    assert shape.get('fill') == STATE_COLOURS['blocked']
+    assert shape.get('stroke-dasharray'), 'a dashed frame'
