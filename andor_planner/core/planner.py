@@ -151,7 +151,7 @@ class Planner(PlannerView):
         self.history.append(record)
         state.log, state.effects = [], []
         blocked = state.failed_out(found)
-        text = (f'accepted: {name} failed ({who}' + (f': {reason}' if reason else '') + ')'
+        text = (f'{name} failed ({who}' + (f': {reason}' if reason else '') + ')'
                 + ('; it is blocked, the plan moves to the best alternative' if blocked
                    else f'; {state.failures[found]} of {state.failures_to_block} failures '
                    'before it is blocked'))
