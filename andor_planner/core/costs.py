@@ -20,11 +20,13 @@ graph file, which the loader compares with the cost a refining arc states.
 """
 from __future__ import annotations
 
+import bisect
 from fractions import Fraction
 import heapq
 import itertools
 from typing import Callable, Iterable, Optional, TYPE_CHECKING
 
+from .chains import Chain, decompose
 from .graph_file import bottom_up, Cost, GraphDescription, producers_by_parent
 from .items import INF, LowerLeaves, Number, Status
 
@@ -95,6 +97,10 @@ class CostModel:
     It reads the protocol state (which nodes are solved or feasible, which arcs are solved
     or can no longer run) and never changes it. After protocol changes, `update` gets the
     nodes and arcs whose state changed and recomputes what they can reach.
+
+    ``below`` is kept as (alpha, beta) per item, relative to the item's frame (see
+    `chains`): the absolute value is ``min(below[frame] + alpha, beta)``, or beta where
+    the item has no frame. Regrets are kept as plain numbers.
     """
 
     def __init__(self, graph: 'TaskGraph', state: 'ProtocolState', lower_leaves: str):
@@ -115,85 +121,238 @@ class CostModel:
         self._parent = tuple(a.parent for a in g.arcs)
         self._producers = tuple(n.producers for n in g.nodes)
         self._users = tuple(n.users for n in g.nodes)
-        self._rank = self._topological_ranks(g)
+        order = self._topological_order(g)
         # The propagation heaps hold bare ranks (int comparisons are cheaper than tuples).
-        self._at_rank = [0] * len(self._rank)
-        for item, r in enumerate(self._rank):
-            self._at_rank[r] = item
-        self.below: list[Number] = [0] * n_nodes
-        self.arc_below: list[Number] = [INF] * len(g.arcs)
+        self._at_rank = order
+        self._rank = [0] * len(order)
+        for r, item in enumerate(order):
+            self._rank[item] = r
+        self.chains = decompose(n_nodes, g.root, self._producers, self._dp_users,
+                                self.inputs, self._parent,
+                                tuple(n.instance for n in g.nodes), order)
+        total = len(order)
+        self.alpha: list[Number] = [INF] * total
+        self.beta: list[Number] = [INF] * total
+        #: Per chain node: below is INF (kept so that regrets need no chain query).
+        self.x_inf: list[bool] = [False] * n_nodes
+        #: Per spine: how many items of the block it frames have alpha and beta finite.
+        self.mixed_count: list[int] = [0] * n_nodes
         self.regret: list[Number] = [INF] * n_nodes
         self.arc_regret: list[Number] = [INF] * len(g.arcs)
+        #: Items whose below was recomputed by the last `update` (a measure of its work).
+        self.last_update_size = 0
 
-    def _topological_ranks(self, g: 'TaskGraph') -> list[int]:
-        """Ranks over nodes (ids 0..N-1) and arcs (ids N..): inputs before arcs, arcs
-        before their parents."""
+    def _topological_order(self, g: 'TaskGraph') -> list[int]:
+        """Items (nodes 0..N-1, arcs N..) with inputs before arcs and arcs before their
+        parents; leaves first, then breadth-first, so that nodes a change cannot reach
+        tend to come before it."""
         n_nodes = self._n
         total = n_nodes + len(g.arcs)
         indegree = [len(p) for p in self._producers] + [len(i) for i in self.inputs]
-        ready = [i for i in range(total) if indegree[i] == 0]
-        rank = [0] * total
-        order = 0
-        while ready:
-            item = ready.pop()
-            rank[item] = order
-            order += 1
+        order = [i for i in range(total) if indegree[i] == 0]
+        k = 0
+        while k < len(order):
+            item = order[k]
+            k += 1
             if item < n_nodes:
                 for a in self._dp_users[item]:
                     indegree[n_nodes + a] -= 1
                     if indegree[n_nodes + a] == 0:
-                        ready.append(n_nodes + a)
+                        order.append(n_nodes + a)
             else:
                 p = self._parent[item - n_nodes]
                 indegree[p] -= 1
                 if indegree[p] == 0:
-                    ready.append(p)
-        if order != total:  # pragma: no cover - the loader rejects cycles
+                    order.append(p)
+        if len(order) != total:  # pragma: no cover - the loader rejects cycles
             raise ValueError('the graph has a cycle')
-        return rank
+        return order
 
     # ------------------------------------------------------------------------------------
     # queries
     @property
     def remaining(self) -> Number:
         """Least cost of a complete remaining solution (INF: none is left)."""
-        return self.below[self._root]
+        return self.node_below(self._root)
 
     def node_cost(self, n: int) -> Number:
         """Least remaining cost of a complete solution that needs node n."""
-        return self.below[self._root] + self.regret[n]
+        return self.remaining + self.regret[n]
 
     def arc_cost(self, a: int) -> Number:
         """Least remaining cost of a complete solution that uses arc a."""
-        return self.below[self._root] + self.arc_regret[a]
+        return self.remaining + self.arc_regret[a]
 
-    def best_producer(self, n: int) -> int:
+    def node_below(self, n: int) -> Number:
+        """Least cost still to pay to have node n solved."""
+        if self.chains.chain_of[n] is not None:
+            return self._chain_value(n)
+        return self._value(n)
+
+    def arc_below(self, a: int) -> Number:
+        """Least cost still to pay to run arc a."""
+        return self._value(self._n + a)
+
+    def _value(self, item: int, xs: Optional[dict[int, Number]] = None) -> Number:
+        """The absolute below of an item (nodes 0..N-1, arcs N..); `xs` caches the values
+        of frames."""
+        f = self.chains.frame[item]
+        alpha, beta = self.alpha[item], self.beta[item]
+        if f < 0 or alpha == INF or self.x_inf[f]:
+            return beta
+        x = xs.get(f) if xs is not None else None
+        if x is None:
+            x = self._chain_value(f)
+            if xs is not None:
+                xs[f] = x
+        v = x + alpha
+        return v if v < beta else beta
+
+    def _chain_value(self, n: int) -> Number:
+        chains = self.chains
+        chain = chains.chain_of[n]
+        if chain is None:
+            return self.beta[n]
+        pos = chains.pos_of[n]
+        return chain.top() if pos == len(chain.nodes) - 1 else chain.value(pos)
+
+    def below_values(self) -> tuple[list[Number], list[Number]]:
+        """below of every node and of every arc (O(graph): for checks and pictures)."""
+        xs: dict[int, Number] = {}
+        for chain in self.chains.chains:
+            xs.update(zip(chain.nodes, chain.values()))
+        value = self._value
+        total = len(self.alpha)
+        return ([value(i, xs) for i in range(self._n)],
+                [value(i, xs) for i in range(self._n, total)])
+
+    def best_producer(self, n: int, xs: Optional[dict[int, Number]] = None) -> int:
         """The producing arc of n that the least-cost solution uses (file order on ties)."""
-        arc_below = self.arc_below
-        return min(self._producers[n], key=lambda a: (arc_below[a], a))
+        value, base = self._value, self._n
+        if xs is None:
+            xs = {}
+        return min(self._producers[n], key=lambda a: (value(base + a, xs), a))
+
+    def frame_values(self) -> dict[int, Number]:
+        """below of every chain node (O(graph)), for many `best_producer` calls."""
+        xs: dict[int, Number] = {}
+        for chain in self.chains.chains:
+            xs.update(zip(chain.nodes, chain.values()))
+        return xs
+
+    def representation(self) -> tuple:
+        """Everything the model keeps, for comparing an incremental model with a fresh
+        one on the same protocol state."""
+        return (self.alpha, self.beta, self.x_inf, self.mixed_count, self.regret,
+                self.arc_regret, [(c.ta, c.tb, c.mixed) for c in self.chains.chains])
 
     # ------------------------------------------------------------------------------------
     # the programme, one item at a time
-    def _node_below(self, n: int) -> Number:
+    def _node_rel(self, n: int) -> tuple[Number, Number]:
         status = self._state.status[n]
         if status == SOLVED:
-            return 0
-        if status == FEASIBLE or not self._producers[n]:
-            return self.node_own[n]
-        arc_below = self.arc_below
-        return node_value(self.node_own[n], min(arc_below[a] for a in self._producers[n]))
+            return INF, 0
+        producers = self._producers[n]
+        if status == FEASIBLE or not producers:
+            return INF, self.node_own[n]
+        alpha, beta, base = self.alpha, self.beta, self._n
+        ba = bb = INF
+        for a in producers:
+            x = alpha[base + a]
+            if x < ba:
+                ba = x
+            x = beta[base + a]
+            if x < bb:
+                bb = x
+        own = self.node_own[n]
+        # own + INF is INF: no special case (node_value's rule).
+        return own + ba, own + bb
 
-    def _arc_below(self, a: int) -> Number:
+    def _arc_rel(self, a: int, chain_value: Callable[[int], Number]
+                 ) -> tuple[Number, Number]:
+        """`chain_value` gives below of a chain node used as a plain input."""
         if not self._state.can_run[a]:
+            return INF, INF
+        chains = self.chains
+        beta = self.beta
+        total = self.arc_own[a]
+        for i in chains.ext_plain[a]:
+            total += beta[i]
+        for i in chains.ext_chain[a]:
+            total += chain_value(i)
+        f = chains.fin[a]
+        if f < 0:
+            return INF, total
+        if f == chains.frame[self._n + a]:       # the spine itself: below[spine] = x
+            return total, INF
+        return total + self.alpha[f], total + beta[f]
+
+    def _arc_regret(self, a: int, xs: dict[int, Number]) -> Number:
+        """regret[parent] plus how much worse a is than the parent's best arc."""
+        p = self._parent[a]
+        if self._state.status[p] != OPEN:
             return INF
-        below = self.below
-        return arc_value(self.arc_own[a], (below[i] for i in self.inputs[a]))
+        up = self.regret[p]
+        if up == INF:
+            return INF
+        item = self._n + a
+        frame = self.chains.frame
+        f = frame[item]
+        alpha, beta = self.alpha, self.beta
+        if f >= 0 and f == frame[p] and beta[item] == INF and beta[p] == INF:
+            # Both shifts of one frame: the frame's value cancels out.
+            ab = alpha[item]
+            if ab == INF or self.x_inf[f]:
+                return INF
+            return up + self.node_own[p] + ab - alpha[p]
+        ab = self._value(item, xs)
+        if ab == INF:
+            return INF
+        return up + self.node_own[p] + ab - self._value(p, xs)
+
+    # ------------------------------------------------------------------------------------
+    def recompute_all(self) -> None:
+        """Every value from scratch (at the start and after a reset)."""
+        n_nodes = self._n
+        chains = self.chains
+        frame = chains.frame
+        alpha, beta = self.alpha, self.beta
+        absolute: list[Number] = [INF] * len(alpha)
+        # Chain values come from `absolute` while the trees are not built yet.
+        chain_value = absolute.__getitem__
+        for item in self._at_rank:
+            if item < n_nodes:
+                a, b = self._node_rel(item)
+            else:
+                a, b = self._arc_rel(item - n_nodes, chain_value)
+            alpha[item], beta[item] = a, b
+            f = frame[item]
+            if f < 0 or a == INF:
+                absolute[item] = b
+            else:
+                v = absolute[f] + a
+                absolute[item] = v if v < b else b
+        for chain in chains.chains:
+            chain.build(alpha, beta)
+            chain.mixed = []
+        self.mixed_count = [0] * n_nodes
+        for item, f in enumerate(frame):
+            if f >= 0 and alpha[item] != INF and beta[item] != INF:
+                self._mixed(f, 1)
+        self.x_inf = [chains.chain_of[n] is not None and absolute[n] == INF
+                      for n in range(n_nodes)]
+        xs = {n: absolute[n] for n in range(n_nodes)}
+        for item in reversed(self._at_rank):
+            if item < n_nodes:
+                self.regret[item] = self._node_regret(item)
+            else:
+                self.arc_regret[item - n_nodes] = self._arc_regret(item - n_nodes, xs)
 
     def _node_regret(self, n: int) -> Number:
+        # No test of below[n] == INF: then every arc using n has arc_below INF, so its
+        # arc_regret is INF too.
         if n == self._root:
             return 0
-        if self.below[n] == INF:
-            return INF
         arc_regret = self.arc_regret
         best = INF
         for a in self._dp_users[n]:
@@ -202,113 +361,164 @@ class CostModel:
                 best = r
         return best
 
-    def _arc_regret(self, a: int) -> Number:
-        """regret[parent] plus how much worse a is than the parent's best arc."""
-        p = self._parent[a]
-        if self._state.status[p] != OPEN:
-            return INF
-        ab = self.arc_below[a]
-        up = self.regret[p]
-        bp = self.below[p]
-        if ab == INF or up == INF or bp == INF:
-            return INF
-        return up + self.node_own[p] + ab - bp
-
-    # ------------------------------------------------------------------------------------
-    def recompute_all(self) -> None:
-        """Every value from scratch (at the start and after a reset)."""
-        n_nodes = self._n
-        order = sorted(range(len(self._rank)), key=self._rank.__getitem__)
-        for item in order:
-            if item < n_nodes:
-                self.below[item] = self._node_below(item)
+    def _mixed(self, f: int, delta: int) -> None:
+        """Count an item of f's block whose map has both parts finite (or stop counting)."""
+        count = self.mixed_count[f] + delta
+        self.mixed_count[f] = count
+        if count == (1 if delta > 0 else 0):
+            chain = self.chains.chain_of[f]
+            pos = self.chains.pos_of[f]
+            at = bisect.bisect_left(chain.mixed, pos)
+            if delta > 0:
+                chain.mixed.insert(at, pos)
             else:
-                self.arc_below[item - n_nodes] = self._arc_below(item - n_nodes)
-        for item in reversed(order):
-            if item < n_nodes:
-                self.regret[item] = self._node_regret(item)
-            else:
-                self.arc_regret[item - n_nodes] = self._arc_regret(item - n_nodes)
+                del chain.mixed[at]
 
     def update(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]) -> None:
         """Recompute only what changes of these nodes' and arcs' state can reach."""
         dirty_nodes, dirty_arcs = list(dirty_nodes), list(dirty_arcs)
-        changed_nodes, changed_arcs = self._update_below(dirty_nodes, dirty_arcs)
-        self._update_regrets(itertools.chain(changed_nodes, dirty_nodes),
-                             itertools.chain(changed_arcs, dirty_arcs))
+        changed, moved, inf_moved = self._update_below(dirty_nodes, dirty_arcs)
+        self._update_regrets(changed, dirty_nodes, dirty_arcs, moved, inf_moved)
 
-    def _queue(self, descending: bool) -> tuple[list[int], Callable[[int], None]]:
-        """A heap of items by rank (each at most once) and the function that adds one."""
-        rank = self._rank
+    def _update_below(self, dirty_nodes: list[int], dirty_arcs: list[int]
+                      ) -> tuple[list[int], list[tuple[Chain, int]], list[int]]:
+        """Upwards, inputs first. Returns the items whose map changed, the chain positions
+        whose value may have moved, and the spines whose value became or stopped being
+        INF."""
+        n_nodes, rank, at_rank = self._n, self._rank, self._at_rank
+        heappush, heappop = heapq.heappush, heapq.heappop
+        alpha, beta, dp_users, parent = self.alpha, self.beta, self._dp_users, self._parent
+        chains = self.chains
+        frame, chain_of, pos_of, ext_users = (chains.frame, chains.chain_of, chains.pos_of,
+                                              chains.ext_users)
+        node_rel, arc_rel, chain_value = self._node_rel, self._arc_rel, self._chain_value
         heap: list[int] = []
         queued: set[int] = set()
-        sign = -1 if descending else 1
-        heappush = heapq.heappush
+        for n in dirty_nodes:
+            for item in (n, *(n_nodes + a for a in self._users[n])):
+                r = rank[item]
+                if r not in queued:
+                    queued.add(r)
+                    heappush(heap, r)
+        for a in dirty_arcs:
+            r = rank[n_nodes + a]
+            if r not in queued:
+                queued.add(r)
+                heappush(heap, r)
+        changed: list[int] = []
+        moved: list[tuple[Chain, int]] = []
+        inf_moved: list[int] = []
+        while heap:
+            item = at_rank[heappop(heap)]
+            if item < n_nodes:
+                a, b = node_rel(item)
+            else:
+                a, b = arc_rel(item - n_nodes, chain_value)
+            old_a, old_b = alpha[item], beta[item]
+            if a == old_a and b == old_b:
+                continue
+            alpha[item], beta[item] = a, b
+            changed.append(item)
+            f = frame[item]
+            if f >= 0:
+                was = old_a != INF and old_b != INF
+                now = a != INF and b != INF
+                if was != now:
+                    self._mixed(f, 1 if now else -1)
+            if item >= n_nodes:
+                r = rank[parent[item - n_nodes]]
+                if r not in queued:
+                    queued.add(r)
+                    heappush(heap, r)
+                continue
+            users = dp_users[item]
+            chain = chain_of[item]
+            if chain is not None:
+                pos = pos_of[item]
+                chain.set(pos, a, b)
+                moved.append((chain, pos))
+                self._track_inf(chain, pos, inf_moved)
+                ext = chain.ext
+                above = ext[bisect.bisect_right(ext, pos):] if ext and ext[-1] > pos else ()
+                for i in above:
+                    for u in ext_users[chain.nodes[i]]:
+                        r = rank[n_nodes + u]
+                        if r not in queued:
+                            queued.add(r)
+                            heappush(heap, r)
+            for u in users:
+                # Arcs framed by this node are relative to it: its change is not theirs.
+                if frame[n_nodes + u] != item:
+                    r = rank[n_nodes + u]
+                    if r not in queued:
+                        queued.add(r)
+                        heappush(heap, r)
+        self.last_update_size = len(queued)
+        return changed, moved, inf_moved
+
+    def _track_inf(self, chain: Chain, pos: int, inf_moved: list[int]) -> None:
+        """Keep `x_inf` of the chain's nodes from pos up; note the ones that changed."""
+        nodes, x_inf, alpha, beta = chain.nodes, self.x_inf, self.alpha, self.beta
+        below_inf = pos > 0 and x_inf[nodes[pos - 1]]
+        while pos < len(nodes):
+            n = nodes[pos]
+            now = beta[n] == INF and (alpha[n] == INF or below_inf)
+            if now == x_inf[n]:
+                return
+            x_inf[n] = now
+            inf_moved.append(n)
+            below_inf = now
+            pos += 1
+
+    def _update_regrets(self, changed: list[int], dirty_nodes: list[int],
+                        dirty_arcs: list[int], moved: list[tuple[Chain, int]],
+                        inf_moved: list[int]) -> None:
+        """Downwards, parents first. A changed below[p] changes the regret of every arc
+        producing p; a changed arc_below changes that arc's regret; a moved chain value
+        changes the regrets in the blocks above it that depend on its actual value."""
+        n_nodes, rank, at_rank = self._n, self._rank, self._at_rank
+        heappush, heappop = heapq.heappush, heapq.heappop
+        regret, arc_regret, producers, inputs = (self.regret, self.arc_regret,
+                                                 self._producers, self.inputs)
+        block_arcs = self.chains.block_arcs
+        heap: list[int] = []
+        queued: set[int] = set()
 
         def push(item: int) -> None:
             r = rank[item]
             if r not in queued:
                 queued.add(r)
-                heappush(heap, sign * r)
-        return heap, push
+                heappush(heap, -r)
 
-    def _update_below(self, dirty_nodes: list[int], dirty_arcs: list[int]
-                      ) -> tuple[list[int], list[int]]:
-        """Upwards, inputs first; returns the nodes and arcs whose value changed."""
-        n_nodes, at_rank, heappop = self._n, self._at_rank, heapq.heappop
-        below, arc_below, dp_users, parent = (self.below, self.arc_below, self._dp_users,
-                                              self._parent)
-        heap, push = self._queue(descending=False)
-        for n in dirty_nodes:
-            push(n)
-            for a in self._users[n]:
-                push(n_nodes + a)
+        for item in itertools.chain(changed, dirty_nodes):
+            push(item)
+            if item < n_nodes:
+                for a in producers[item]:
+                    push(n_nodes + a)
         for a in dirty_arcs:
             push(n_nodes + a)
-        changed_nodes: list[int] = []
-        changed_arcs: list[int] = []
-        while heap:
-            item = at_rank[heappop(heap)]
-            if item < n_nodes:
-                value = self._node_below(item)
-                if value != below[item]:
-                    below[item] = value
-                    changed_nodes.append(item)
-                    for a in dp_users[item]:
+        for chain, pos in moved:
+            mixed = chain.mixed
+            if mixed and mixed[-1] >= pos:
+                for i in mixed[bisect.bisect_left(mixed, pos):]:
+                    for a in block_arcs[chain.nodes[i]]:
                         push(n_nodes + a)
-            else:
-                a = item - n_nodes
-                value = self._arc_below(a)
-                if value != arc_below[a]:
-                    arc_below[a] = value
-                    changed_arcs.append(a)
-                    push(parent[a])
-        return changed_nodes, changed_arcs
-
-    def _update_regrets(self, nodes: Iterable[int], arcs: Iterable[int]) -> None:
-        """Downwards, parents first. A changed below[p] changes the regret of every arc
-        producing p; a changed arc_below changes that arc's regret."""
-        n_nodes, at_rank, heappop = self._n, self._at_rank, heapq.heappop
-        regret, arc_regret, producers, inputs = (self.regret, self.arc_regret,
-                                                 self._producers, self.inputs)
-        heap, push = self._queue(descending=True)
-        for n in nodes:
-            push(n)
-            for a in producers[n]:
+        for n in inf_moved:
+            for a in block_arcs.get(n, ()):
                 push(n_nodes + a)
-        for a in arcs:
-            push(n_nodes + a)
+        xs: dict[int, Number] = {}
+        arc_regret_of, node_regret_of = self._arc_regret, self._node_regret
         while heap:
             item = at_rank[-heappop(heap)]
             if item < n_nodes:
-                value = self._node_regret(item)
+                value = node_regret_of(item)
                 if value != regret[item]:
                     regret[item] = value
                     for a in producers[item]:
                         push(n_nodes + a)
             else:
                 a = item - n_nodes
-                value = self._arc_regret(a)
+                value = arc_regret_of(a, xs)
                 if value != arc_regret[a]:
                     arc_regret[a] = value
                     for i in inputs[a]:

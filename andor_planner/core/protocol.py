@@ -9,10 +9,14 @@ for the upper arc's children, and solving its root solves the upper arc.
 
 Every change goes through `_put` / `_set_add` / `_set_discard`, which log the old value, so
 taking a report back is replaying its log backwards. The nodes and arcs whose state changed
-are collected in ``dirty_nodes`` / ``dirty_arcs`` for the cost model.
+are collected in ``dirty_nodes`` / ``dirty_arcs`` for the cost model; from them, after each
+change, the activity of the lower instances and the offered items (kept in file order) are
+brought up to date, so that reading the offered set costs nothing like the graph's size.
 """
 from __future__ import annotations
 
+import bisect
+import heapq
 from typing import Iterator, Optional
 
 from .graph import TaskGraph
@@ -61,6 +65,8 @@ class ProtocolState:
         self._parent = tuple(a.parent for a in g.arcs)
         self._node_instance = tuple(n.instance for n in g.nodes)
         self._arc_instance = tuple(a.instance for a in g.arcs)
+        self._lower = tuple(a.lower for a in g.arcs)
+        self._upper = tuple(inst.upper_arc for inst in g.instances)
         self.reset()
 
     def reset(self) -> None:
@@ -85,6 +91,8 @@ class ProtocolState:
         self.feasible_nodes: set[int] = set()
         self.enabled_arcs: set[int] = set()
         self._active: dict[int, bool] = {}   # instance -> active, valid until a change
+        #: Failures reported in this run (arcs with a count above 0).
+        self.failed_arcs: set[int] = set()
         self.log: list = []
         self.effects: list[str] = []
         self.dirty_nodes: set[int] = set()
@@ -92,9 +100,92 @@ class ProtocolState:
         self._run(self._activate_steps(0))
         self.log, self.effects = [], []
         self.dirty_nodes, self.dirty_arcs = set(), set()
+        # What revert marks as changed: a node for these containers, an arc for the rest.
+        self._node_containers = (id(self.status), id(self.consumed_by),
+                                 id(self.feasible_nodes))
+        self._rebuild_offered()
+
+    def _rebuild_offered(self) -> None:
+        """Instance activity and the offered items, from scratch."""
+        g = self.graph
+        #: Per instance: active (its upper arc, and every one above it, feasible and not
+        #: solved). Derived, kept current after every change.
+        self.active: list[bool] = [True] * len(g.instances)
+        for inst in range(1, len(g.instances)):    # upper instances have smaller ids
+            upper = self._upper[inst]
+            self.active[inst] = self.arc_enabled(upper) and self.active[
+                self._arc_instance[upper]]
+        #: The offered nodes and arcs, in file order, and membership by id.
+        self.offered_nodes: list[int] = sorted(
+            n for n in self.feasible_nodes if self.active[self._node_instance[n]])
+        self.offered_arcs: list[int] = sorted(
+            a for a in self.enabled_arcs if self._offered_now(a))
+        self._node_on = [False] * len(g.nodes)
+        for n in self.offered_nodes:
+            self._node_on[n] = True
+        self._arc_on = [False] * len(g.arcs)
+        for a in self.offered_arcs:
+            self._arc_on[a] = True
+
+    def _offered_now(self, a: int) -> bool:
+        return (a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
+                and not self.refined[a] and self.failures[a] < self.failures_to_block
+                and self.active[self._arc_instance[a]])
+
+    def _refresh_offered(self) -> None:
+        """Bring activity and the offered items up to date after a change: only the
+        changed items, their neighbours (an arc's offer depends on its children and its
+        parent) and the instances whose activity changed are looked at."""
+        dirty_nodes, dirty_arcs = self.dirty_nodes, self.dirty_arcs
+        if not dirty_nodes and not dirty_arcs:
+            return
+        g = self.graph
+        nodes = set(dirty_nodes)
+        arcs = set(dirty_arcs)
+        for n in dirty_nodes:
+            node = g.nodes[n]
+            arcs.update(node.users)
+            arcs.update(node.producers)
+        lower, active = self._lower, self.active
+        todo = [lower[a] for a in arcs if lower[a] is not None]
+        if todo:
+            # Upper instances first (smaller ids): a changed one passes its change on to
+            # the instances refining its arcs.
+            heapq.heapify(todo)
+            done: set[int] = set()
+            while todo:
+                inst = heapq.heappop(todo)
+                if inst in done:
+                    continue
+                done.add(inst)
+                upper = self._upper[inst]
+                now = self.arc_enabled(upper) and active[self._arc_instance[upper]]
+                if now == active[inst]:
+                    continue
+                active[inst] = now
+                instance = g.instances[inst]
+                nodes.update(instance.nodes)
+                arcs.update(instance.arcs)
+                for a in instance.arcs:
+                    if lower[a] is not None:
+                        heapq.heappush(todo, lower[a])
+        status, node_on, of = self.status, self._node_on, self._node_instance
+        for n in nodes:
+            on = status[n] == FEASIBLE and active[of[n]]
+            if on != node_on[n]:
+                node_on[n] = on
+                _toggle(self.offered_nodes, n, on)
+        arc_on, offered_now = self._arc_on, self._offered_now
+        for a in arcs:
+            on = offered_now(a)
+            if on != arc_on[a]:
+                arc_on[a] = on
+                _toggle(self.offered_arcs, a, on)
 
     def take_changes(self) -> tuple[set[int], set[int]]:
-        """The nodes and arcs changed since the last call (for the cost model)."""
+        """The nodes and arcs changed since the last call (for the cost model); brings
+        the offered items up to date first."""
+        self._refresh_offered()
         changed = self.dirty_nodes, self.dirty_arcs
         self.dirty_nodes, self.dirty_arcs = set(), set()
         return changed
@@ -107,6 +198,10 @@ class ProtocolState:
 
     def instance_active(self, inst: int) -> bool:
         """A lower instance is active while its upper arc is feasible and unsolved."""
+        return self.active[inst]
+
+    def _active_now(self, inst: int) -> bool:
+        """`instance_active` in the middle of a change, before `active` is refreshed."""
         if not inst:
             return True
         known = self._active.get(inst)
@@ -136,33 +231,26 @@ class ProtocolState:
         return a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
 
     def node_offered(self, n: int) -> bool:
-        return self.status[n] == FEASIBLE and self.instance_active(self._node_instance[n])
+        return self._node_on[n]
 
     def arc_offered(self, a: int) -> bool:
-        return (self.arc_enabled(a) and not self.refined[a] and not self.failed_out(a)
-                and self.instance_active(self._arc_instance[a]))
+        return self._arc_on[a]
 
     def failed_out(self, a: int) -> bool:
         """The arc failed often enough to be blocked."""
         return self.failures[a] >= self.failures_to_block
 
     def feasible_node_ids(self) -> list[int]:
-        active, of = self.instance_active, self._node_instance
-        return [n for n in sorted(self.feasible_nodes) if active(of[n])]
+        return list(self.offered_nodes)
 
     def feasible_arc_ids(self) -> list[int]:
-        active, of = self.instance_active, self._arc_instance
-        status, parent, refined = self.status, self._parent, self.refined
-        failures, limit = self.failures, self.failures_to_block
-        return [a for a in sorted(self.enabled_arcs)
-                if status[parent[a]] == OPEN and not refined[a] and failures[a] < limit
-                and active(of[a])]
+        return list(self.offered_arcs)
 
     def failed_arc_ids(self) -> list[int]:
         """Arcs blocked by failures that could otherwise run now or later (not solved, no
         child consumed), in file order."""
-        return [a for a, count in enumerate(self.failures)
-                if count >= self.failures_to_block and not self.arc_solved[a]]
+        return sorted(a for a in self.failed_arcs
+                      if self.failures[a] >= self.failures_to_block and not self.arc_solved[a])
 
     def consumer_of_child(self, a: int) -> tuple[int, int]:
         """(child, consuming arc) for a blocked arc: the first child another arc took."""
@@ -274,6 +362,7 @@ class ProtocolState:
 
     def fail_arc(self, a: int, agent: str, reason: str) -> None:
         """Arc a was tried and could not be done (logged, so undo takes it back)."""
+        self.failed_arcs.add(a)
         self._put(self.failures, a, self.failures[a] + 1)
         self._put(self.last_failure, a, (agent, reason))
         self._active.clear()
@@ -294,19 +383,23 @@ class ProtocolState:
 
     def revert(self, log: list) -> None:
         """Undo the changes of `log` (newest first); the changed items become dirty."""
-        node_state = (self.status, self.consumed_by)
-        arc_state = (self.arc_solved, self.blocked, self.failures)
+        # Every entry is about a node (status, consumer, feasible set) or an arc (the
+        # rest); marking them all changed lets the offered set and the costs follow.
+        node_containers = self._node_containers
+        failures = self.failures
         for container, key, old in reversed(log):
             if isinstance(container, set):
                 if old:
                     container.add(key)
                 else:
                     container.discard(key)
-                continue
-            container[key] = old
-            if any(container is c for c in node_state):
+            else:
+                container[key] = old
+                if container is failures and not old:
+                    self.failed_arcs.discard(key)
+            if id(container) in node_containers:
                 self.dirty_nodes.add(key)
-            elif any(container is c for c in arc_state):
+            else:
                 self.dirty_arcs.add(key)
         for a in self.dirty_arcs:
             self._arc_changed(a)
@@ -375,7 +468,7 @@ class ProtocolState:
         self.dirty_arcs.add(a)
         lower = self.graph.arcs[a].lower
         if lower is not None and self.status[self._parent[a]] == OPEN and \
-                self.instance_active(self._arc_instance[a]):
+                self._active_now(self._arc_instance[a]):
             yield self._activate_steps(lower)
 
     def _activate_steps(self, inst: int) -> Iterator:
@@ -392,3 +485,12 @@ class ProtocolState:
                 self._put(self.status, leaf, FEASIBLE)
                 self._set_add(self.feasible_nodes, leaf)
                 self.dirty_nodes.add(leaf)
+
+
+def _toggle(offered: list[int], item: int, on: bool) -> None:
+    """Insert item into, or remove it from, a sorted list of ids."""
+    at = bisect.bisect_left(offered, item)
+    if on:
+        offered.insert(at, item)
+    else:
+        del offered[at]

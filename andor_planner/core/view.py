@@ -172,11 +172,11 @@ class PlannerView:
 
     def below(self, n: int) -> Number:
         """Least cost still to pay to have node n solved (INF: it cannot be any more)."""
-        return self._costs.below[n]
+        return self._costs.node_below(n)
 
     def arc_below(self, a: int) -> Number:
         """Least cost still to pay to run arc a (INF: it cannot run any more)."""
-        return self._costs.arc_below[a]
+        return self._costs.arc_below(a)
 
     def node_own_cost(self, n: int) -> 'Cost':
         return self._costs.node_own[n]
@@ -194,16 +194,17 @@ class PlannerView:
 
     def feasible(self) -> list[tuple[Item, Optional[Number]]]:
         """Offered items with their costs: nodes first, then arcs, each in file order."""
-        costs = self._costs
+        costs, state = self._costs, self._state
         root_cost = costs.remaining
-        node_ids, arc_ids = self.feasible_node_ids(), self.feasible_arc_ids()
+        node_items, arc_items = self._node_items, self._arc_items
+        node_ids, arc_ids = state.offered_nodes, state.offered_arcs
         if root_cost == INF:
-            return ([(self._node_items[n], None) for n in node_ids]
-                    + [(self._arc_items[a], None) for a in arc_ids])
+            return ([(node_items[n], None) for n in node_ids]
+                    + [(arc_items[a], None) for a in arc_ids])
         regret, arc_regret = costs.regret, costs.arc_regret
-        out = [(self._node_items[n], None if regret[n] == INF else root_cost + regret[n])
+        out = [(node_items[n], None if regret[n] == INF else root_cost + regret[n])
                for n in node_ids]
-        out += [(self._arc_items[a], None if arc_regret[a] == INF else root_cost + arc_regret[a])
+        out += [(arc_items[a], None if arc_regret[a] == INF else root_cost + arc_regret[a])
                 for a in arc_ids]
         return out
 

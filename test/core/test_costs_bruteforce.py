@@ -93,6 +93,44 @@ def random_dag(name: str, rng: random.Random, size: int) -> str:
     return g.text()
 
 
+def random_chain(name: str, rng: random.Random, legs: int,
+                 lowers: tuple[str, ...] = ()) -> str:
+    """A chain of legs like the table family, each leg with random ways: leg i builds on
+    what the legs before it built (its base) directly, through a middle node only that leg
+    uses, from its base alone, or not from the base at all (then the leg's cost depends on
+    the base only while that way is not the cheapest); now and then an arc uses an older
+    leg's result (a node of the chain used outside the next leg)."""
+    g = GraphText(name, rng)
+    root = g.node()
+    base = g.node()
+    g.arc(base, [g.node()])
+    results = [base]
+    for _ in range(legs):
+        part, done = g.node(), g.node()
+        for _ in range(rng.randint(1, 3)):
+            lower = rng.choice(lowers) if lowers and rng.random() < 0.3 else '-'
+            roll = rng.random()
+            if roll < 0.35:
+                g.arc(done, [part, base], lower)
+            elif roll < 0.6:
+                middle = g.node()
+                g.arc(middle, [part, base])
+                for _ in range(rng.randint(1, 2)):
+                    g.arc(done, [middle])
+            elif roll < 0.75:
+                g.arc(done, [part], lower)
+            elif roll < 0.85 and len(results) > 1:
+                g.arc(done, [part, rng.choice(results[:-1])])
+            else:
+                g.arc(done, [base])
+        results.append(done)
+        base = done
+    g.arc(root, [base])
+    if rng.random() < 0.3:
+        g.arc(root, [rng.choice(results[:-1]), g.node()])
+    return g.text()
+
+
 # ----------------------------------------------------------------------------------------
 # the enumerator
 class Enumerator:
@@ -241,11 +279,14 @@ def check_state(p: Planner, executable: bool = False) -> None:
     if not p.solved and not p.dead_end:
         check_plan(p, enum, best, executable)
     # The incremental update must equal a full recomputation on the same protocol state.
+    # Both its plain values and its representation (maps relative to chain nodes, the
+    # chains' segment trees, which chain nodes cost INF, which blocks are mixed).
     fresh = CostModel(p.graph, p._state, p.lower_leaves)
     fresh.recompute_all()
     kept = p._costs
-    assert (fresh.below, fresh.arc_below, fresh.regret, fresh.arc_regret) == (
-        kept.below, kept.arc_below, kept.regret, kept.arc_regret)
+    assert (fresh.below_values(), fresh.regret, fresh.arc_regret) == (
+        kept.below_values(), kept.regret, kept.arc_regret)
+    assert fresh.representation() == kept.representation()
 
 
 def play(p: Planner, rng: random.Random, max_steps: int = 40, tree: bool = False,
@@ -408,3 +449,54 @@ def test_decimal_costs_add_exactly(tmp_path):
     check_state(planner)
     assert planner.remaining_cost == Fraction(3, 2)      # 0.1 + 0.5 + 0.2 + 0.7
     assert planner.remaining_cost == 1.5                  # exact, no 1.4999999
+
+
+@pytest.mark.parametrize('seed', range(40))
+def test_chain_costs_equal_enumeration(tmp_path, seed):
+    """Chain-shaped graphs (where the cost model keeps costs relative along chains), with
+    failures, absent agents and undo."""
+    rng = random.Random(20000 + seed)
+    played = 0
+    for k in range(3):
+        path = write_file(tmp_path, f'chain{k}.txt',
+                          random_chain('Chain', rng, rng.randint(2, 5)))
+        planner = load_planner(path, rng, agents=seed % 2 == 1)
+        if planner is None:
+            continue
+        for _ in range(3):
+            played += play(planner, rng, max_steps=60, failures=seed % 2 == 1)
+    assert played > 0
+
+
+@pytest.mark.parametrize('seed', range(20))
+def test_hierarchical_chain_costs_equal_enumeration(tmp_path, seed):
+    """Chains in an upper graph whose legs are refined by chains of a lower graph."""
+    rng = random.Random(30000 + seed)
+    played = 0
+    for k in range(2):
+        folder = tmp_path / f'c{k}'
+        write_file(folder, 'Low.txt', random_chain('Low', rng, rng.randint(1, 2)))
+        top = write_file(folder, 'Top.txt', random_chain('Top', rng, rng.randint(2, 3),
+                                                         ('Low',)))
+        planner = load_planner(top, rng, agents=True)
+        if planner is None:
+            continue
+        for _ in range(2):
+            played += play(planner, rng, max_steps=60, failures=True)
+    assert played > 0
+
+
+def test_random_chains_really_have_long_chains(tmp_path):
+    """Guards the generator: the chain tests must exercise long chains of the cost model,
+    blocks whose cost depends on their chain only sometimes, and chain nodes used outside
+    their chain."""
+    longest, mixed_ways, outside = 0, 0, 0
+    for seed in range(40):
+        rng = random.Random(20000 + seed)
+        path = write_file(tmp_path, f'g{seed}.txt', random_chain('Chain', rng, 5))
+        chains = Planner(load_graph(path))._costs.chains
+        longest = max([longest] + [len(c.nodes) for c in chains.chains])
+        outside += len(chains.ext_users)
+        mixed_ways += sum(1 for a, f in enumerate(chains.fin) if f < 0 and any(
+            chains.frame[i] >= 0 for i in (load_graph(path).arcs[a].parent,)))
+    assert longest >= 5 and outside > 0 and mixed_ways > 0

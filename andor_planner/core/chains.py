@@ -1,0 +1,294 @@
+"""Chains of the cost programme: nodes whose cost is another node's cost plus a local part.
+
+In chain-shaped graphs (the table family: leg i is connected to what legs 1..i-1 built)
+solving one step changes the least cost ``below`` of every node above it, by the same
+amount. Kept as absolute numbers, every report would rewrite the whole chain. So for a node
+p whose producing arcs build on one input node c (its *spine*) the cost model keeps the
+costs of p's *block* (its producing arcs, and the nodes only those arcs use, its
+*privates*) relative to c: each one is the map ``x -> min(x + alpha, beta)`` of x =
+below[c]. ``alpha`` is the cost through c, ``beta`` the cost of the ways that do not go
+through c (INF where there is none); an item that does not depend on c at all has alpha =
+INF and beta its plain value. These maps are closed under what the programme does (adding
+a number, taking a minimum), as long as no arc has two inputs that depend on c, which the
+decomposition checks.
+
+Spines link nodes into chains c_0 -> c_1 -> ... -> c_m (c_i is the spine of c_i+1; c_0 has
+none, its map is a constant). below[c_j] is the composition of the maps of c_0..c_j, kept
+in a segment tree per chain (`Chain`): changing one node's map costs O(log m), and the
+nodes above it are not touched at all. A node's own block is relative to its spine, so
+what changes below the spine does not change the block either.
+
+The decomposition is static (it depends on the graph, not the run); what changes during a
+run is only each item's (alpha, beta).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+from .items import INF, Number
+
+#: The most candidates tried as a node's spine (by height), and the largest block examined:
+#: the decomposition stays linear in the graph's size.
+MAX_CANDIDATES = 4
+MAX_BLOCK = 64
+
+
+class Chain:
+    """The nodes c_0 .. c_m of one chain and a segment tree over their maps.
+
+    A leaf holds the (alpha, beta) of c_i as a map of below[c_i-1]; an inner node the
+    composition of its range, lower positions first: (a1, b1) then (a2, b2) is
+    (a1 + a2, min(b1 + a2, b2)). The identity (0, INF) pads the tree. c_0 depends on no
+    spine (its alpha is INF), so a prefix composition is a constant: below[c_j].
+    """
+
+    __slots__ = ('nodes', 'size', 'ta', 'tb', 'ext', 'mixed')
+
+    def __init__(self, nodes: list[int]):
+        self.nodes = nodes
+        size = 1
+        while size < len(nodes):
+            size *= 2
+        self.size = size
+        self.ta: list[Number] = [0] * (2 * size)
+        self.tb: list[Number] = [INF] * (2 * size)
+        #: Positions of nodes that arcs outside the next block use (their users must be
+        #: recomputed when the node's value changes), sorted; static.
+        self.ext: list[int] = []
+        #: Positions whose next block holds an item with both alpha and beta finite (the
+        #: block's regrets then depend on the value at that position), sorted.
+        self.mixed: list[int] = []
+
+    def build(self, alpha: Sequence[Number], beta: Sequence[Number]) -> None:
+        """Fill the tree from every node's map."""
+        size, ta, tb = self.size, self.ta, self.tb
+        for i, n in enumerate(self.nodes):
+            ta[size + i] = alpha[n]
+            tb[size + i] = beta[n]
+        for i in range(len(self.nodes), size):
+            ta[size + i] = 0
+            tb[size + i] = INF
+        for i in range(size - 1, 0, -1):
+            left, right = 2 * i, 2 * i + 1
+            ar = ta[right]
+            ta[i] = ta[left] + ar
+            b = tb[left] + ar
+            tb[i] = b if b < tb[right] else tb[right]
+
+    def set(self, pos: int, alpha: Number, beta: Number) -> None:
+        """Change the map at one position (O(log m); stops where nothing changes)."""
+        ta, tb = self.ta, self.tb
+        i = pos + self.size
+        ta[i] = alpha
+        tb[i] = beta
+        i >>= 1
+        while i:
+            left = 2 * i
+            ar = ta[left + 1]
+            a = ta[left] + ar
+            b = tb[left] + ar
+            br = tb[left + 1]
+            if br < b:
+                b = br
+            if a == ta[i] and b == tb[i]:
+                break
+            ta[i] = a
+            tb[i] = b
+            i >>= 1
+
+    def value(self, pos: int) -> Number:
+        """below of the node at `pos`: the composition of the maps at 0..pos."""
+        if pos + 1 >= self.size:
+            return self.tb[1]
+        ta, tb = self.ta, self.tb
+        # A prefix: only right-hand parts are collected (the range starts at the left
+        # edge), each applied before what was collected so far.
+        lo, hi = self.size, self.size + pos + 1
+        ra, rb = 0, INF
+        while lo < hi:
+            if hi & 1:
+                hi -= 1
+                b = tb[hi] + ra
+                if b < rb:
+                    rb = b
+                ra = ta[hi] + ra
+            lo >>= 1
+            hi >>= 1
+        return rb
+
+    def top(self) -> Number:
+        """below of the last node of the chain."""
+        return self.tb[1]
+
+    def values(self) -> list[Number]:
+        """below of every node of the chain, bottom first (O(m))."""
+        size, ta, tb = self.size, self.ta, self.tb
+        out = []
+        x = INF
+        for i in range(len(self.nodes)):
+            b = x + ta[size + i]
+            x = b if b < tb[size + i] else tb[size + i]
+            out.append(x)
+        return out
+
+
+@dataclass(slots=True)
+class ChainStructure:
+    """The static decomposition: spines, frames and chains of one graph.
+
+    Items are numbered as in the cost model: nodes 0..N-1, then arc a as N + a.
+    """
+
+    #: Per item: the node its (alpha, beta) are relative to (its block's spine), or -1
+    #: where they are absolute (alpha INF, beta the value).
+    frame: list[int]
+    #: Per arc: the input that carries the frame's variable (the spine itself or a private
+    #: node relative to it), or -1.
+    fin: list[int]
+    #: Per arc: the other inputs, whose values are added as plain numbers; split into those
+    #: whose value is their beta (frame -1) and chain nodes (value from their chain).
+    ext_plain: list[tuple[int, ...]]
+    ext_chain: list[tuple[int, ...]]
+    chains: list[Chain]
+    #: Per node: its chain and position (None, -1 when it is on none).
+    chain_of: list[Optional[Chain]]
+    pos_of: list[int]
+    #: Per chain node: the arcs using it that are not in the block it frames.
+    ext_users: dict[int, tuple[int, ...]]
+    #: Per spine: the arcs of the block it frames (whatever their own frame).
+    block_arcs: dict[int, tuple[int, ...]]
+
+
+def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
+              dp_users: Sequence[tuple[int, ...]], inputs: Sequence[tuple[int, ...]],
+              parent: Sequence[int], node_instance: Sequence[int],
+              order: Sequence[int]) -> ChainStructure:
+    """Find spines and chains. `order` lists the items (nodes, then arcs as N + a) inputs
+    first; `dp_users` are the arcs whose cost depends on a node."""
+    n_arcs = len(inputs)
+    total = n_nodes + n_arcs
+    # Height: the longest path down to a leaf. The spine is the candidate with the most
+    # below it, which is where long chains are.
+    height = [0] * total
+    for item in order:
+        if item < n_nodes:
+            if producers[item]:
+                height[item] = 1 + max(height[n_nodes + a] for a in producers[item])
+        elif inputs[item - n_nodes]:
+            height[item] = 1 + max(height[i] for i in inputs[item - n_nodes])
+    # Privates: a node all of whose users produce the same node p, in p's graph instance,
+    # belongs to p's block (one level only: deeper nesting would fold a whole chain into
+    # one block). Parents come first in reverse order, so p's own status is known.
+    private_of = [-1] * n_nodes
+    privates: dict[int, list[int]] = {}
+    for item in reversed(order):
+        if item >= n_nodes:
+            continue
+        n = item
+        users = dp_users[n]
+        if n == root or not producers[n] or not users:
+            continue
+        p = parent[users[0]]
+        if private_of[p] >= 0 or node_instance[p] != node_instance[n]:
+            continue
+        if all(parent[a] == p for a in users):
+            private_of[n] = p
+            privates.setdefault(p, []).append(n)
+
+    frame = [-1] * total
+    fin = [-1] * n_arcs
+    spine_of = [-1] * n_nodes       # owner -> its spine
+    up = [-1] * n_nodes             # spine -> the owner it is the spine of
+    block_arcs: dict[int, tuple[int, ...]] = {}
+    for item in order:
+        if item >= n_nodes or private_of[item] >= 0 or not producers[item]:
+            continue
+        p = item
+        mine = privates.get(p, ())
+        arcs = list(producers[p])
+        for m in mine:
+            arcs.extend(producers[m])
+        if len(arcs) + len(mine) > MAX_BLOCK:
+            continue
+        mine_set = set(mine)
+        seen: dict[int, None] = {}
+        for a in arcs:
+            for i in inputs[a]:
+                if i not in mine_set and height[i] > 0 and up[i] < 0:
+                    seen[i] = None
+        candidates = sorted(seen, key=lambda i: -height[i])[:MAX_CANDIDATES]
+        for c in candidates:
+            slopes = _slopes(c, p, mine, producers, inputs)
+            if slopes is None:
+                continue
+            node_slope, arc_slope = slopes
+            spine_of[p], up[c] = c, p
+            frame[p] = c
+            for m in mine:
+                if node_slope[m]:
+                    frame[m] = c
+            for a in arcs:
+                if arc_slope[a]:
+                    frame[n_nodes + a] = c
+                    fin[a] = next(i for i in inputs[a]
+                                  if i == c or (i in mine_set and node_slope[i]))
+            block_arcs[c] = tuple(arcs)
+            break
+
+    ext_plain: list[tuple[int, ...]] = []
+    ext_chain: list[tuple[int, ...]] = []
+    chain_of: list[Optional[Chain]] = [None] * n_nodes
+    pos_of = [-1] * n_nodes
+    chains: list[Chain] = []
+    for c in range(n_nodes):
+        if up[c] >= 0 and spine_of[c] < 0:        # a bottom: walk up
+            nodes = [c]
+            while up[nodes[-1]] >= 0:
+                nodes.append(up[nodes[-1]])
+            chain = Chain(nodes)
+            chains.append(chain)
+            for pos, n in enumerate(nodes):
+                chain_of[n], pos_of[n] = chain, pos
+    for a in range(n_arcs):
+        others = [i for i in inputs[a] if i != fin[a]]
+        # Only a chain node can be added as a relative value from outside its block (a
+        # private relative to a spine is used by its block's arcs only, as their `fin`).
+        if (fin[a] >= 0 and len(others) != len(inputs[a]) - 1) or any(
+                frame[i] >= 0 and chain_of[i] is None for i in others):  # pragma: no cover
+            raise AssertionError('inconsistent chain decomposition')
+        ext_plain.append(tuple(i for i in others if chain_of[i] is None or frame[i] < 0))
+        ext_chain.append(tuple(i for i in others if chain_of[i] is not None
+                               and frame[i] >= 0))
+    ext_users: dict[int, tuple[int, ...]] = {}
+    for chain in chains:
+        for pos, n in enumerate(chain.nodes):
+            outside = tuple(a for a in dp_users[n] if frame[n_nodes + a] != n)
+            if outside:
+                ext_users[n] = outside
+                chain.ext.append(pos)
+    return ChainStructure(frame, fin, ext_plain, ext_chain, chains, chain_of, pos_of,
+                          ext_users, block_arcs)
+
+
+def _slopes(c: int, p: int, mine: Sequence[int], producers: Sequence[tuple[int, ...]],
+            inputs: Sequence[tuple[int, ...]]
+            ) -> Optional[tuple[dict[int, int], dict[int, int]]]:
+    """How often each item of p's block depends on c (0 or 1), or None where an arc would
+    depend on it twice (the maps would not stay of the form min(x + alpha, beta))."""
+    node_slope = {m: 0 for m in mine}
+    arc_slope: dict[int, int] = {}
+    for m in mine:        # a private's producers use no other private (one level)
+        for a in producers[m]:
+            s = sum(1 for i in inputs[a] if i == c)
+            if s > 1:
+                return None
+            arc_slope[a] = s
+            if s:
+                node_slope[m] = 1
+    for a in producers[p]:
+        s = sum(1 if i == c else node_slope.get(i, 0) for i in inputs[a])
+        if s > 1:
+            return None
+        arc_slope[a] = s
+    return node_slope, arc_slope
