@@ -32,6 +32,10 @@ from .items import INF, Number
 #: the decomposition stays linear in the graph's size.
 MAX_CANDIDATES = 4
 MAX_BLOCK = 64
+#: Shorter chains are not kept: propagating a change through a few nodes costs less than
+#: the tree bookkeeping (the Kitchen's chains are mostly 3-4 nodes long). The tests lower
+#: it to 2, to check the chains on graphs small enough to enumerate.
+MIN_CHAIN = 8
 
 
 class Chain:
@@ -246,6 +250,13 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
             nodes = [c]
             while up[nodes[-1]] >= 0:
                 nodes.append(up[nodes[-1]])
+            if len(nodes) < MIN_CHAIN:
+                # Too short to pay off: its blocks go back to plain values.
+                for spine in nodes[:-1]:
+                    for a in block_arcs.pop(spine):
+                        frame[n_nodes + a] = fin[a] = -1
+                        frame[parent[a]] = -1
+                continue
             chain = Chain(nodes)
             chains.append(chain)
             for pos, n in enumerate(nodes):

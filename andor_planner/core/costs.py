@@ -23,7 +23,6 @@ from __future__ import annotations
 import bisect
 from fractions import Fraction
 import heapq
-import itertools
 from typing import Callable, Iterable, Optional, TYPE_CHECKING
 
 from .chains import Chain, decompose
@@ -120,6 +119,11 @@ class CostModel:
         self._dp_users = state.dp_users
         self._parent = tuple(a.parent for a in g.arcs)
         self._producers = tuple(n.producers for n in g.nodes)
+        #: The producers of each node as item numbers (N + arc).
+        self._producer_items = tuple(tuple(n_nodes + a for a in p) for p in self._producers)
+        # The protocol refills these in place (never replaces them).
+        self._status = state.status
+        self._can_run = state.can_run
         self._users = tuple(n.users for n in g.nodes)
         order = self._topological_order(g)
         # The propagation heaps hold bare ranks (int comparisons are cheaper than tuples).
@@ -141,6 +145,23 @@ class CostModel:
         self.arc_regret: list[Number] = [INF] * len(g.arcs)
         #: Items whose below was recomputed by the last `update` (a measure of its work).
         self.last_update_size = 0
+        #: Nodes and arcs whose regret changed since a reader last took them.
+        self.touched_nodes: set[int] = set()
+        self.touched_arcs: set[int] = set()
+        # What the two passes read, in one attribute (these containers are only ever
+        # changed in place).
+        c = self.chains
+        self._below_statics = (
+            n_nodes, self._rank, self._at_rank, self.alpha, self.beta, self._dp_users,
+            self._parent, c.frame, c.chain_of, c.pos_of, c.ext_users, self._status,
+            self._can_run, self.node_own, self.arc_own, self._producer_items, c.ext_plain,
+            c.ext_chain, c.fin)
+        self._regret_statics = (
+            n_nodes, self._rank, self._at_rank, self.regret, self.arc_regret,
+            self._producers, self._producer_items, self.inputs, c.block_arcs,
+            self.touched_nodes, self.touched_arcs, self._status, self._parent,
+            self.node_own, self._dp_users, self.alpha, self.beta, c.frame, self.x_inf,
+            self._root)
 
     def _topological_order(self, g: 'TaskGraph') -> list[int]:
         """Items (nodes 0..N-1, arcs N..) with inputs before arcs and arcs before their
@@ -248,8 +269,10 @@ class CostModel:
 
     # ------------------------------------------------------------------------------------
     # the programme, one item at a time
+    # `_update_below` and `_update_regrets` inline these formulas (the hot path); the test
+    # comparing an updated model with a fresh `recompute_all` keeps the copies equal.
     def _node_rel(self, n: int) -> tuple[Number, Number]:
-        status = self._state.status[n]
+        status = self._status[n]
         if status == SOLVED:
             return INF, 0
         producers = self._producers[n]
@@ -271,7 +294,7 @@ class CostModel:
     def _arc_rel(self, a: int, chain_value: Callable[[int], Number]
                  ) -> tuple[Number, Number]:
         """`chain_value` gives below of a chain node used as a plain input."""
-        if not self._state.can_run[a]:
+        if not self._can_run[a]:
             return INF, INF
         chains = self.chains
         beta = self.beta
@@ -290,7 +313,7 @@ class CostModel:
     def _arc_regret(self, a: int, xs: dict[int, Number]) -> Number:
         """regret[parent] plus how much worse a is than the parent's best arc."""
         p = self._parent[a]
-        if self._state.status[p] != OPEN:
+        if self._status[p] != OPEN:
             return INF
         up = self.regret[p]
         if up == INF:
@@ -335,12 +358,12 @@ class CostModel:
         for chain in chains.chains:
             chain.build(alpha, beta)
             chain.mixed = []
-        self.mixed_count = [0] * n_nodes
+        self.mixed_count[:] = [0] * n_nodes
         for item, f in enumerate(frame):
             if f >= 0 and alpha[item] != INF and beta[item] != INF:
                 self._mixed(f, 1)
-        self.x_inf = [chains.chain_of[n] is not None and absolute[n] == INF
-                      for n in range(n_nodes)]
+        self.x_inf[:] = [chains.chain_of[n] is not None and absolute[n] == INF
+                         for n in range(n_nodes)]
         xs = {n: absolute[n] for n in range(n_nodes)}
         for item in reversed(self._at_rank):
             if item < n_nodes:
@@ -375,63 +398,94 @@ class CostModel:
                 del chain.mixed[at]
 
     def update(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]) -> None:
-        """Recompute only what changes of these nodes' and arcs' state can reach."""
-        dirty_nodes, dirty_arcs = list(dirty_nodes), list(dirty_arcs)
-        changed, moved, inf_moved = self._update_below(dirty_nodes, dirty_arcs)
-        self._update_regrets(changed, dirty_nodes, dirty_arcs, moved, inf_moved)
+        """Recompute only what changes of these nodes' and arcs' state can reach.
 
-    def _update_below(self, dirty_nodes: list[int], dirty_arcs: list[int]
+        A node's state (solved, feasible) enters the programme through its own below and
+        through the regrets of the arcs producing it; an arc's state through its own
+        below. So the upward pass starts at the changed items, the downward pass at the
+        items whose below changed and at the producers of changed nodes.
+        """
+        changed, moved, inf_moved = self._update_below(dirty_nodes, dirty_arcs)
+        self._update_regrets(changed, dirty_nodes, moved, inf_moved)
+
+    def _update_below(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]
                       ) -> tuple[list[int], list[tuple[Chain, int]], list[int]]:
         """Upwards, inputs first. Returns the items whose map changed, the chain positions
         whose value may have moved, and the spines whose value became or stopped being
         INF."""
-        n_nodes, rank, at_rank = self._n, self._rank, self._at_rank
+        (n_nodes, rank, at_rank, alpha, beta, dp_users, parent, frame, chain_of, pos_of,
+         ext_users, status, can_run, node_own, arc_own, producer_items, ext_plain,
+         ext_chain, fin) = self._below_statics
         heappush, heappop = heapq.heappush, heapq.heappop
-        alpha, beta, dp_users, parent = self.alpha, self.beta, self._dp_users, self._parent
-        chains = self.chains
-        frame, chain_of, pos_of, ext_users = (chains.frame, chains.chain_of, chains.pos_of,
-                                              chains.ext_users)
-        node_rel, arc_rel, chain_value = self._node_rel, self._arc_rel, self._chain_value
-        heap: list[int] = []
+        chain_value = self._chain_value
+        # Plain loops: a report changes a handful of items, and comprehensions cost more
+        # to set up than they save on so few.
         queued: set[int] = set()
+        heap: list[int] = []
         for n in dirty_nodes:
-            for item in (n, *(n_nodes + a for a in self._users[n])):
-                r = rank[item]
-                if r not in queued:
-                    queued.add(r)
-                    heappush(heap, r)
+            r = rank[n]
+            if r not in queued:
+                queued.add(r)
+                heap.append(r)
         for a in dirty_arcs:
             r = rank[n_nodes + a]
             if r not in queued:
                 queued.add(r)
-                heappush(heap, r)
+                heap.append(r)
+        heapq.heapify(heap)
         changed: list[int] = []
         moved: list[tuple[Chain, int]] = []
         inf_moved: list[int] = []
         while heap:
             item = at_rank[heappop(heap)]
-            if item < n_nodes:
-                a, b = node_rel(item)
-            else:
-                a, b = arc_rel(item - n_nodes, chain_value)
+            if item < n_nodes:                       # _node_rel
+                st = status[item]
+                if st == SOLVED:
+                    a, b = INF, 0
+                elif st == FEASIBLE or not producer_items[item]:
+                    a, b = INF, node_own[item]
+                else:
+                    a = b = INF
+                    for x in producer_items[item]:
+                        v = alpha[x]
+                        if v < a:
+                            a = v
+                        v = beta[x]
+                        if v < b:
+                            b = v
+                    own = node_own[item]
+                    a, b = own + a, own + b
+            else:                                    # _arc_rel
+                arc = item - n_nodes
+                if not can_run[arc]:
+                    a = b = INF
+                else:
+                    total = arc_own[arc]
+                    for i in ext_plain[arc]:
+                        total += beta[i]
+                    for i in ext_chain[arc]:
+                        total += chain_value(i)
+                    f = fin[arc]
+                    if f < 0:
+                        a, b = INF, total
+                    elif f == frame[item]:
+                        a, b = total, INF
+                    else:
+                        a, b = total + alpha[f], total + beta[f]
             old_a, old_b = alpha[item], beta[item]
             if a == old_a and b == old_b:
                 continue
             alpha[item], beta[item] = a, b
             changed.append(item)
             f = frame[item]
-            if f >= 0:
-                was = old_a != INF and old_b != INF
-                now = a != INF and b != INF
-                if was != now:
-                    self._mixed(f, 1 if now else -1)
+            if f >= 0 and (old_a != INF and old_b != INF) != (a != INF and b != INF):
+                self._mixed(f, 1 if a != INF and b != INF else -1)
             if item >= n_nodes:
                 r = rank[parent[item - n_nodes]]
                 if r not in queued:
                     queued.add(r)
                     heappush(heap, r)
                 continue
-            users = dp_users[item]
             chain = chain_of[item]
             if chain is not None:
                 pos = pos_of[item]
@@ -439,14 +493,15 @@ class CostModel:
                 moved.append((chain, pos))
                 self._track_inf(chain, pos, inf_moved)
                 ext = chain.ext
-                above = ext[bisect.bisect_right(ext, pos):] if ext and ext[-1] > pos else ()
-                for i in above:
-                    for u in ext_users[chain.nodes[i]]:
-                        r = rank[n_nodes + u]
-                        if r not in queued:
-                            queued.add(r)
-                            heappush(heap, r)
-            for u in users:
+                if ext and ext[-1] > pos:
+                    # Chain nodes above moved too: arcs outside the chain that use them.
+                    for i in ext[bisect.bisect_right(ext, pos):]:
+                        for u in ext_users[chain.nodes[i]]:
+                            r = rank[n_nodes + u]
+                            if r not in queued:
+                                queued.add(r)
+                                heappush(heap, r)
+            for u in dp_users[item]:
                 # Arcs framed by this node are relative to it: its change is not theirs.
                 if frame[n_nodes + u] != item:
                     r = rank[n_nodes + u]
@@ -470,56 +525,81 @@ class CostModel:
             below_inf = now
             pos += 1
 
-    def _update_regrets(self, changed: list[int], dirty_nodes: list[int],
-                        dirty_arcs: list[int], moved: list[tuple[Chain, int]],
-                        inf_moved: list[int]) -> None:
+    def _update_regrets(self, changed: list[int], dirty_nodes: Iterable[int],
+                        moved: list[tuple[Chain, int]], inf_moved: list[int]) -> None:
         """Downwards, parents first. A changed below[p] changes the regret of every arc
         producing p; a changed arc_below changes that arc's regret; a moved chain value
         changes the regrets in the blocks above it that depend on its actual value."""
-        n_nodes, rank, at_rank = self._n, self._rank, self._at_rank
+        (n_nodes, rank, at_rank, regret, arc_regret, producers, producer_items, inputs,
+         block_arcs, touched_nodes, touched_arcs, status, parent, node_own, dp_users, alpha,
+         beta, frame, x_inf, root) = self._regret_statics
         heappush, heappop = heapq.heappush, heapq.heappop
-        regret, arc_regret, producers, inputs = (self.regret, self.arc_regret,
-                                                 self._producers, self.inputs)
-        block_arcs = self.chains.block_arcs
-        heap: list[int] = []
-        queued: set[int] = set()
-
-        def push(item: int) -> None:
-            r = rank[item]
-            if r not in queued:
-                queued.add(r)
-                heappush(heap, -r)
-
-        for item in itertools.chain(changed, dirty_nodes):
-            push(item)
+        seeds: list[int] = []
+        for item in changed:
             if item < n_nodes:
-                for a in producers[item]:
-                    push(n_nodes + a)
-        for a in dirty_arcs:
-            push(n_nodes + a)
+                seeds.extend(producer_items[item])
+            else:
+                seeds.append(item)
+        for n in dirty_nodes:
+            seeds.extend(producer_items[n])
         for chain, pos in moved:
             mixed = chain.mixed
             if mixed and mixed[-1] >= pos:
                 for i in mixed[bisect.bisect_left(mixed, pos):]:
-                    for a in block_arcs[chain.nodes[i]]:
-                        push(n_nodes + a)
+                    seeds.extend(n_nodes + a for a in block_arcs[chain.nodes[i]])
         for n in inf_moved:
-            for a in block_arcs.get(n, ()):
-                push(n_nodes + a)
+            seeds.extend(n_nodes + a for a in block_arcs.get(n, ()))
+        if not seeds:
+            return
+        queued: set[int] = set()
+        heap: list[int] = []
+        for i in seeds:
+            r = rank[i]
+            if r not in queued:
+                queued.add(r)
+                heap.append(-r)
+        heapq.heapify(heap)
         xs: dict[int, Number] = {}
-        arc_regret_of, node_regret_of = self._arc_regret, self._node_regret
+        value_of = self._value
         while heap:
             item = at_rank[-heappop(heap)]
-            if item < n_nodes:
-                value = node_regret_of(item)
+            if item < n_nodes:                       # _node_regret
+                if item == root:
+                    value = 0
+                else:
+                    value = INF
+                    for a in dp_users[item]:
+                        r = arc_regret[a]
+                        if r < value:
+                            value = r
                 if value != regret[item]:
                     regret[item] = value
+                    touched_nodes.add(item)
                     for a in producers[item]:
-                        push(n_nodes + a)
-            else:
+                        r = rank[n_nodes + a]
+                        if r not in queued:
+                            queued.add(r)
+                            heappush(heap, -r)
+            else:                                    # _arc_regret
                 a = item - n_nodes
-                value = arc_regret_of(a, xs)
+                p = parent[a]
+                if status[p] != OPEN or regret[p] == INF:
+                    value = INF
+                else:
+                    f = frame[item]
+                    if f >= 0 and f == frame[p] and beta[item] == INF and beta[p] == INF:
+                        ab = alpha[item]
+                        value = INF if ab == INF or x_inf[f] else \
+                            regret[p] + node_own[p] + ab - alpha[p]
+                    else:
+                        ab = value_of(item, xs)
+                        value = INF if ab == INF else \
+                            regret[p] + node_own[p] + ab - value_of(p, xs)
                 if value != arc_regret[a]:
                     arc_regret[a] = value
+                    touched_arcs.add(a)
                     for i in inputs[a]:
-                        push(i)
+                        r = rank[i]
+                        if r not in queued:
+                            queued.add(r)
+                            heappush(heap, -r)

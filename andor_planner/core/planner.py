@@ -74,6 +74,7 @@ class Planner(PlannerView):
         """Back to the initial state: leaves of the top graph feasible, nothing solved."""
         self._state.reset()
         self._costs.recompute_all()
+        self._forget_offers()
         self.history = []
         self._accepted = 0
         self._revision += 1
@@ -92,14 +93,20 @@ class Planner(PlannerView):
             return Outcome.rejected(str(kind), name, scope, Rejection(
                 Code.UNKNOWN_KIND, f'unknown report kind {kind!r}; a report names a node '
                 'or a hyperarc'))
-        kind = ItemKind(kind)
+        if type(kind) is not ItemKind:
+            kind = ItemKind(kind)
         if agent is not None and agent not in self.agents.agents:
             return Outcome.rejected(kind, name, scope, _unknown_agent(agent, self.agents),
                                     agent)
-        found = self.resolve(kind, name, scope)
-        if isinstance(found, Rejection):
-            return Outcome.rejected(kind, name, scope, found, agent)
-        item = self.node_item(found) if kind == NODE else self.arc_item(found)
+        g = self.graph
+        # A scoped name that exists is the common case (clients echo what was offered).
+        found = None if scope is None else (
+            g.node_index if kind == NODE else g.arc_index).get((scope, name))
+        if found is None:
+            found = self.resolve(kind, name, scope)
+            if isinstance(found, Rejection):
+                return Outcome.rejected(kind, name, scope, found, agent)
+        item = self._node_items[found] if kind == NODE else self._arc_items[found]
         rejection = self._state.why_rejected(kind, found)
         if rejection is not None:
             return Outcome.rejected(kind, name, item.scope, rejection, agent)

@@ -18,14 +18,16 @@ def cheapest(feasible: Sequence[Offer]) -> Optional[Offer]:
     """The least-cost offer (nodes first on ties, then list order); None when no offered
     item is part of a remaining solution."""
     best: Optional[Offer] = None
-    best_key = None
+    best_cost = None
+    # The key is (cost, kind is not a node), compared without building it: this runs over
+    # every offer before every report.
     for offer in feasible:
-        item, cost = offer
+        cost = offer[1]
         if cost is None:
             continue
-        key = (cost, item.kind != NODE)
-        if best_key is None or key < best_key:
-            best, best_key = offer, key
+        if best is None or cost < best_cost or (
+                cost == best_cost and best[0].kind != NODE and offer[0].kind == NODE):
+            best, best_cost = offer, cost
     return best
 
 

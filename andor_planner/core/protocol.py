@@ -66,30 +66,36 @@ class ProtocolState:
         self._node_instance = tuple(n.instance for n in g.nodes)
         self._arc_instance = tuple(a.instance for a in g.arcs)
         self._lower = tuple(a.lower for a in g.arcs)
+        self._producers = tuple(n.producers for n in g.nodes)
         self._upper = tuple(inst.upper_arc for inst in g.instances)
         self.reset()
 
     def reset(self) -> None:
-        """Back to the initial state: leaves of the top graph feasible, nothing solved."""
+        """Back to the initial state: leaves of the top graph feasible, nothing solved.
+
+        The containers are refilled in place, so that the cost model can hold on to them.
+        """
         g = self.graph
         n_nodes, n_arcs = len(g.nodes), len(g.arcs)
-        self.status: list[int] = [OPEN] * n_nodes
-        self.consumed_by: list[int] = [-1] * n_nodes
-        self.arc_solved: list[bool] = [False] * n_arcs
-        self.pending: list[int] = [len(a.children) for a in g.arcs]
+        refill = self._refill
+        self.status: list[int] = refill('status', [OPEN] * n_nodes)
+        self.consumed_by: list[int] = refill('consumed_by', [-1] * n_nodes)
+        self.arc_solved: list[bool] = refill('arc_solved', [False] * n_arcs)
+        self.pending: list[int] = refill('pending', [len(a.children) for a in g.arcs])
         #: How many of an arc's children other arcs consumed (>0: it can no longer run).
-        self.blocked: list[int] = [0] * n_arcs
+        self.blocked: list[int] = refill('blocked', [0] * n_arcs)
         #: Failures reported per arc, and the last one's (agent, reason).
-        self.failures: list[int] = [0] * n_arcs
-        self.last_failure: list[Optional[tuple[str, str]]] = [None] * n_arcs
+        self.failures: list[int] = refill('failures', [0] * n_arcs)
+        self.last_failure: list[Optional[tuple[str, str]]] = refill('last_failure',
+                                                                    [None] * n_arcs)
         #: Derived, never logged: the arc is not solved, not blocked by a consumed child or
         #: by failures, and its agent is available. What the cost model asks.
-        self.can_run: list[bool] = [True] * n_arcs
+        self.can_run: list[bool] = refill('can_run', [True] * n_arcs)
         for agent in self.unavailable:
             for a in self._arcs_of_agent.get(agent, ()):
                 self.can_run[a] = False
-        self.feasible_nodes: set[int] = set()
-        self.enabled_arcs: set[int] = set()
+        self.feasible_nodes: set[int] = refill('feasible_nodes', set())
+        self.enabled_arcs: set[int] = refill('enabled_arcs', set())
         self._active: dict[int, bool] = {}   # instance -> active, valid until a change
         #: Failures reported in this run (arcs with a count above 0).
         self.failed_arcs: set[int] = set()
@@ -104,6 +110,18 @@ class ProtocolState:
         self._node_containers = (id(self.status), id(self.consumed_by),
                                  id(self.feasible_nodes))
         self._rebuild_offered()
+
+    def _refill(self, name: str, values):
+        """The container `name`, created or (if it exists) given these values in place."""
+        existing = getattr(self, name, None)
+        if existing is None:
+            return values
+        if isinstance(existing, set):
+            existing.clear()
+            existing.update(values)
+        else:
+            existing[:] = values
+        return existing
 
     def _rebuild_offered(self) -> None:
         """Instance activity and the offered items, from scratch."""
@@ -126,6 +144,10 @@ class ProtocolState:
         self._arc_on = [False] * len(g.arcs)
         for a in self.offered_arcs:
             self._arc_on[a] = True
+        #: Items whose offer started or stopped since a reader last took them (the view
+        #: keeps its list of offers with costs from these).
+        self.toggled_nodes: set[int] = set()
+        self.toggled_arcs: set[int] = set()
 
     def _offered_now(self, a: int) -> bool:
         return (a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
@@ -133,22 +155,25 @@ class ProtocolState:
                 and self.active[self._arc_instance[a]])
 
     def _refresh_offered(self) -> None:
-        """Bring activity and the offered items up to date after a change: only the
-        changed items, their neighbours (an arc's offer depends on its children and its
-        parent) and the instances whose activity changed are looked at."""
+        """Bring activity and the offered items up to date after a change. Only changed
+        items are looked at: an arc whose enablement or failures changed is itself marked
+        changed; a changed node may change whether the arcs producing it are offered (its
+        status) and, for refined ones, the activity of their lower instances."""
         dirty_nodes, dirty_arcs = self.dirty_nodes, self.dirty_arcs
         if not dirty_nodes and not dirty_arcs:
             return
-        g = self.graph
-        nodes = set(dirty_nodes)
+        producers, lower, active = self._producers, self._lower, self.active
         arcs = set(dirty_arcs)
         for n in dirty_nodes:
-            node = g.nodes[n]
-            arcs.update(node.users)
-            arcs.update(node.producers)
-        lower, active = self._lower, self.active
-        todo = [lower[a] for a in arcs if lower[a] is not None]
+            arcs.update(producers[n])
+        todo = []
+        for a in arcs:
+            if lower[a] is not None:
+                todo.append(lower[a])
+        nodes = dirty_nodes
         if todo:
+            nodes = set(dirty_nodes)
+            g = self.graph
             # Upper instances first (smaller ids): a changed one passes its change on to
             # the instances refining its arcs.
             heapq.heapify(todo)
@@ -175,12 +200,18 @@ class ProtocolState:
             if on != node_on[n]:
                 node_on[n] = on
                 _toggle(self.offered_nodes, n, on)
-        arc_on, offered_now = self._arc_on, self._offered_now
+                self.toggled_nodes.add(n)
+        arc_on, enabled, parent, refined = (self._arc_on, self.enabled_arcs, self._parent,
+                                            self.refined)
+        failures, limit, arc_instance = self.failures, self.failures_to_block, \
+            self._arc_instance
         for a in arcs:
-            on = offered_now(a)
+            on = (a in enabled and status[parent[a]] == OPEN and not refined[a]
+                  and failures[a] < limit and active[arc_instance[a]])
             if on != arc_on[a]:
                 arc_on[a] = on
                 _toggle(self.offered_arcs, a, on)
+                self.toggled_arcs.add(a)
 
     def take_changes(self) -> tuple[set[int], set[int]]:
         """The nodes and arcs changed since the last call (for the cost model); brings

@@ -6,6 +6,7 @@ allocation.py, session.py's callers): it answers questions and changes nothing. 
 """
 from __future__ import annotations
 
+import bisect
 from typing import Optional, TYPE_CHECKING
 
 from .agents import AgentConfig
@@ -19,6 +20,11 @@ from .protocol import ProtocolState
 
 if TYPE_CHECKING:   # pragma: no cover
     from .graph_file import Cost
+
+
+#: Up to this many offered items `feasible` builds its list afresh; above, it patches the
+#: list it kept from what changed.
+SMALL_OFFER = 48
 
 
 class PlannerView:
@@ -45,6 +51,17 @@ class PlannerView:
         self._arc_items = tuple(Item(HYPERARC, a.id, graph.instances[a.instance].scope,
                                      a.name) for a in graph.arcs)
         self._plan_cache: tuple[int, list[PlanStep]] = (-1, [])
+        self._forget_offers()
+
+    def _forget_offers(self) -> None:
+        """Drop the kept list of offers (after a reset: everything changed)."""
+        # The offered items with their costs, in `feasible` order, patched from what
+        # changed since the last call: reading a large offered set then allocates almost
+        # nothing (a fresh list per call of thousands of tuples fills the garbage
+        # collector's old generation and triggers full collections every few reports).
+        self._offer_ids: tuple[list[int], list[int]] = ([], [])
+        self._offers: tuple[list[tuple[Item, Optional[Number]]], list] = ([], [])
+        self._offers_root: Optional[Number] = None
 
     # ------------------------------------------------------------------------------------
     # the run as a whole
@@ -195,18 +212,57 @@ class PlannerView:
     def feasible(self) -> list[tuple[Item, Optional[Number]]]:
         """Offered items with their costs: nodes first, then arcs, each in file order."""
         costs, state = self._costs, self._state
-        root_cost = costs.remaining
-        node_items, arc_items = self._node_items, self._arc_items
+        root = costs.remaining
         node_ids, arc_ids = state.offered_nodes, state.offered_arcs
-        if root_cost == INF:
-            return ([(node_items[n], None) for n in node_ids]
-                    + [(arc_items[a], None) for a in arc_ids])
-        regret, arc_regret = costs.regret, costs.arc_regret
-        out = [(node_items[n], None if regret[n] == INF else root_cost + regret[n])
-               for n in node_ids]
-        out += [(arc_items[a], None if arc_regret[a] == INF else root_cost + arc_regret[a])
-                for a in arc_ids]
-        return out
+        if len(node_ids) + len(arc_ids) <= SMALL_OFFER:
+            # Few offers: building them is cheaper than patching a kept list.
+            for changes in (state.toggled_nodes, state.toggled_arcs, costs.touched_nodes,
+                            costs.touched_arcs):
+                changes.clear()
+            self._offers_root = None
+            if root == INF:
+                return ([(self._node_items[n], None) for n in node_ids]
+                        + [(self._arc_items[a], None) for a in arc_ids])
+            items, regret = self._node_items, costs.regret
+            out = [(items[n], None if regret[n] == INF else root + regret[n])
+                   for n in node_ids]
+            items, regret = self._arc_items, costs.arc_regret
+            out += [(items[a], None if regret[a] == INF else root + regret[a])
+                    for a in arc_ids]
+            return out
+        kinds = ((state.offered_nodes, state.toggled_nodes, costs.touched_nodes,
+                  self._node_items, costs.regret, state.node_offered),
+                 (state.offered_arcs, state.toggled_arcs, costs.touched_arcs,
+                  self._arc_items, costs.arc_regret, state.arc_offered))
+        rebuild = root != self._offers_root or self._offers_root is None
+        for k, (offered, toggled, touched, items, regret, on) in enumerate(kinds):
+            ids, offers = self._offer_ids[k], self._offers[k]
+            if not rebuild and len(toggled) + len(touched) < len(offered) // 4 + 8:
+                for i in toggled | touched:
+                    at = bisect.bisect_left(ids, i)
+                    here = at < len(ids) and ids[at] == i
+                    if on(i):
+                        r = regret[i]
+                        offer = (items[i], None if r == INF or root == INF else root + r)
+                        if here:
+                            offers[at] = offer
+                        else:
+                            ids.insert(at, i)
+                            offers.insert(at, offer)
+                    elif here:
+                        del ids[at]
+                        del offers[at]
+            else:
+                ids[:] = offered
+                if root == INF:
+                    offers[:] = [(items[i], None) for i in offered]
+                else:
+                    offers[:] = [(items[i], None if regret[i] == INF else root + regret[i])
+                                 for i in offered]
+            toggled.clear()
+            touched.clear()
+        self._offers_root = root
+        return self._offers[0] + self._offers[1]
 
     # ------------------------------------------------------------------------------------
     # plan and assignments

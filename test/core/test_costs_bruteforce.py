@@ -18,6 +18,7 @@ from typing import Optional
 
 import pytest
 
+from andor_planner.core import chains
 from andor_planner.core.agents import AgentConfig
 from andor_planner.core.costs import CostModel
 from andor_planner.core.graph import load_graph
@@ -26,6 +27,16 @@ from andor_planner.core.planner import FEASIBLE, HYPERARC, NODE, OPEN, Planner, 
 from planner_snapshots import snapshot, write_file
 
 COSTS = ['0', '0', '1', '1', '2', '3', '5', '0.5', '1.5', '2.25']
+
+
+@pytest.fixture(autouse=True)
+def short_chains(monkeypatch):
+    """The cost model keeps costs relative along chains of nodes only where chains are
+    long (`chains.MIN_CHAIN`); here, on graphs small enough to enumerate, along every
+    chain, so that the enumerator checks that machinery too."""
+    monkeypatch.setattr(chains, 'MIN_CHAIN', 2)
+
+
 #: Graphs whose initial state has more solution trees than this are drawn again.
 MAX_TREES = 3000
 
@@ -267,8 +278,9 @@ def check_state(p: Planner, executable: bool = False) -> None:
     enum = Enumerator(p)
     nodes, arcs = expected_offered(p)
     items = p.feasible()
-    assert {i.id for i, _ in items if i.kind == NODE} == nodes
-    assert {i.id for i, _ in items if i.kind == HYPERARC} == arcs
+    # Nodes first, then arcs, each in file order (the list is kept between calls).
+    assert [(i.kind, i.id) for i, _ in items] == [(NODE, n) for n in sorted(nodes)] + [
+        (HYPERARC, a) for a in sorted(arcs)]
     for item, cost in items:
         assert cost == enum.best((item.kind, item.id)), (item, cost)
     best = enum.best()
