@@ -28,9 +28,7 @@ from typing import Optional, Sequence
 
 from .items import INF, Number
 
-#: The most candidates tried as a node's spine (by height), and the largest block examined:
-#: the decomposition stays linear in the graph's size.
-MAX_CANDIDATES = 4
+#: The largest block examined (the decomposition stays linear in the graph's size).
 MAX_BLOCK = 64
 #: Shorter chains are not kept: propagating a change through a few nodes costs less than
 #: the tree bookkeeping (the Kitchen's chains are mostly 3-4 nodes long). The tests lower
@@ -169,18 +167,25 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
               parent: Sequence[int], node_instance: Sequence[int],
               order: Sequence[int]) -> ChainStructure:
     """Find spines and chains. `order` lists the items (nodes, then arcs as N + a) inputs
-    first; `dp_users` are the arcs whose cost depends on a node."""
+    first; `dp_users` are the arcs whose cost depends on a node.
+
+    Linear in the graph's size: each node with producers proposes the input of its block
+    with the most below it (its height) as its spine; only links of chains at least
+    MIN_CHAIN long are then checked (`_slopes`) and kept.
+    """
     n_arcs = len(inputs)
-    total = n_nodes + n_arcs
-    # Height: the longest path down to a leaf. The spine is the candidate with the most
-    # below it, which is where long chains are.
-    height = [0] * total
+    height = [0] * (n_nodes + n_arcs)
     for item in order:
+        best = -1
         if item < n_nodes:
-            if producers[item]:
-                height[item] = 1 + max(height[n_nodes + a] for a in producers[item])
-        elif inputs[item - n_nodes]:
-            height[item] = 1 + max(height[i] for i in inputs[item - n_nodes])
+            for a in producers[item]:
+                if height[n_nodes + a] > best:
+                    best = height[n_nodes + a]
+        else:
+            for i in inputs[item - n_nodes]:
+                if height[i] > best:
+                    best = height[i]
+        height[item] = best + 1
     # Privates: a node all of whose users produce the same node p, in p's graph instance,
     # belongs to p's block (one level only: deeper nesting would fold a whole chain into
     # one block). Parents come first in reverse order, so p's own status is known.
@@ -189,88 +194,111 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
     for item in reversed(order):
         if item >= n_nodes:
             continue
-        n = item
-        users = dp_users[n]
-        if n == root or not producers[n] or not users:
+        users = dp_users[item]
+        if item == root or not producers[item] or not users:
             continue
         p = parent[users[0]]
-        if private_of[p] >= 0 or node_instance[p] != node_instance[n]:
+        if private_of[p] >= 0 or node_instance[p] != node_instance[item]:
             continue
-        if all(parent[a] == p for a in users):
-            private_of[n] = p
-            privates.setdefault(p, []).append(n)
+        for a in users:
+            if parent[a] != p:
+                break
+        else:
+            private_of[item] = p
+            privates.setdefault(p, []).append(item)
 
-    frame = [-1] * total
-    fin = [-1] * n_arcs
-    spine_of = [-1] * n_nodes       # owner -> its spine
-    up = [-1] * n_nodes             # spine -> the owner it is the spine of
-    block_arcs: dict[int, tuple[int, ...]] = {}
+    # Proposals: owner -> spine.
+    spine_of = [-1] * n_nodes
+    up = [-1] * n_nodes
+    blocks: dict[int, list[int]] = {}
     for item in order:
         if item >= n_nodes or private_of[item] >= 0 or not producers[item]:
             continue
-        p = item
-        mine = privates.get(p, ())
-        arcs = list(producers[p])
-        for m in mine:
+        arcs = list(producers[item])
+        for m in privates.get(item, ()):
             arcs.extend(producers[m])
-        if len(arcs) + len(mine) > MAX_BLOCK:
+        if len(arcs) > MAX_BLOCK:
             continue
-        mine_set = set(mine)
-        seen: dict[int, None] = {}
+        mine = private_of
+        best, best_height = -1, 0
         for a in arcs:
             for i in inputs[a]:
-                if i not in mine_set and height[i] > 0 and up[i] < 0:
-                    seen[i] = None
-        candidates = sorted(seen, key=lambda i: -height[i])[:MAX_CANDIDATES]
-        for c in candidates:
-            slopes = _slopes(c, p, mine, producers, inputs)
-            if slopes is None:
-                continue
-            node_slope, arc_slope = slopes
-            spine_of[p], up[c] = c, p
-            frame[p] = c
-            for m in mine:
-                if node_slope[m]:
-                    frame[m] = c
-            for a in arcs:
-                if arc_slope[a]:
-                    frame[n_nodes + a] = c
-                    fin[a] = next(i for i in inputs[a]
-                                  if i == c or (i in mine_set and node_slope[i]))
-            block_arcs[c] = tuple(arcs)
-            break
+                if height[i] > best_height and up[i] < 0 and mine[i] != item:
+                    best, best_height = i, height[i]
+        if best >= 0:
+            spine_of[item], up[best] = best, item
+            blocks[item] = arcs
 
-    ext_plain: list[tuple[int, ...]] = []
-    ext_chain: list[tuple[int, ...]] = []
+    frame = [-1] * (n_nodes + n_arcs)
+    fin = [-1] * n_arcs
+    block_arcs: dict[int, tuple[int, ...]] = {}
     chain_of: list[Optional[Chain]] = [None] * n_nodes
     pos_of = [-1] * n_nodes
     chains: list[Chain] = []
-    for c in range(n_nodes):
-        if up[c] >= 0 and spine_of[c] < 0:        # a bottom: walk up
-            nodes = [c]
-            while up[nodes[-1]] >= 0:
-                nodes.append(up[nodes[-1]])
-            if len(nodes) < MIN_CHAIN:
-                # Too short to pay off: its blocks go back to plain values.
-                for spine in nodes[:-1]:
-                    for a in block_arcs.pop(spine):
-                        frame[n_nodes + a] = fin[a] = -1
-                        frame[parent[a]] = -1
+
+    def keep(nodes: list[int]) -> None:
+        chain = Chain(nodes)
+        chains.append(chain)
+        for pos, n in enumerate(nodes):
+            chain_of[n], pos_of[n] = chain, pos
+        for c, p in zip(nodes, nodes[1:]):
+            node_slope, arc_slope = links[p]
+            frame[p] = c
+            for m, s in node_slope.items():
+                if s:
+                    frame[m] = c
+            for a in blocks[p]:
+                if arc_slope[a]:
+                    frame[n_nodes + a] = c
+                    fin[a] = next(i for i in inputs[a] if i == c or node_slope.get(i))
+            block_arcs[c] = tuple(blocks[p])
+
+    links: dict[int, tuple[dict[int, int], dict[int, int]]] = {}
+    for bottom in range(n_nodes):
+        if up[bottom] < 0 or spine_of[bottom] >= 0:
+            continue
+        nodes = [bottom]
+        while up[nodes[-1]] >= 0:
+            nodes.append(up[nodes[-1]])
+        if len(nodes) < MIN_CHAIN:
+            continue
+        # Check each link; one that does not hold ends a piece of the chain.
+        piece = [bottom]
+        for c, p in zip(nodes, nodes[1:]):
+            slopes = _slopes(c, p, privates.get(p, ()), producers, inputs)
+            if slopes is None:
+                if len(piece) >= MIN_CHAIN:
+                    keep(piece)
+                piece = [p]
                 continue
-            chain = Chain(nodes)
-            chains.append(chain)
-            for pos, n in enumerate(nodes):
-                chain_of[n], pos_of[n] = chain, pos
+            links[p] = slopes
+            piece.append(p)
+        if len(piece) >= MIN_CHAIN:
+            keep(piece)
+
+    ext_plain: list[tuple[int, ...]] = []
+    ext_chain: list[tuple[int, ...]] = []
+    relative_input = [chain_of[n] is not None and frame[n] >= 0 for n in range(n_nodes)]
+    none: tuple[int, ...] = ()
     for a in range(n_arcs):
-        others = [i for i in inputs[a] if i != fin[a]]
+        ins = inputs[a]
+        f = fin[a]
+        if f < 0:
+            for i in ins:
+                if relative_input[i]:
+                    break
+            else:                              # the common case: every input plain
+                ext_plain.append(ins)
+                ext_chain.append(none)
+                continue
+        others = [i for i in ins if i != f]
         # Only a chain node can be added as a relative value from outside its block (a
         # private relative to a spine is used by its block's arcs only, as their `fin`).
-        if (fin[a] >= 0 and len(others) != len(inputs[a]) - 1) or any(
+        if (f >= 0 and len(others) != len(ins) - 1) or any(
                 frame[i] >= 0 and chain_of[i] is None for i in others):  # pragma: no cover
             raise AssertionError('inconsistent chain decomposition')
-        ext_plain.append(tuple(i for i in others if chain_of[i] is None or frame[i] < 0))
-        ext_chain.append(tuple(i for i in others if chain_of[i] is not None
-                               and frame[i] >= 0))
+        ext_plain.append(tuple(i for i in others if not relative_input[i]))
+        ext_chain.append(tuple(i for i in others if relative_input[i]))
     ext_users: dict[int, tuple[int, ...]] = {}
     for chain in chains:
         for pos, n in enumerate(chain.nodes):

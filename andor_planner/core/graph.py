@@ -12,7 +12,7 @@ import os
 from typing import Optional
 
 from .costs import format_cost, static_best_cost
-from .graph_file import ArcDecl, Cost, GraphDescription, read_graph_file
+from .graph_file import Cost, GraphDescription, read_graph_file
 from .problems import ERROR, GraphLoadError, Problem, WARNING
 
 #: Loading refuses hierarchies above these sizes (include chains can multiply instances).
@@ -267,11 +267,12 @@ class _Loader:
 
     def build(self) -> TaskGraph:
         instances: list[GraphInstance] = []
-        nodes: list[Node] = []
-        arcs: list[HyperArc] = []
+        # Rows first, records once at the end: a frozen record costs a call per field to
+        # make, and producers, users and the refining instance are known only then.
+        node_rows: list[tuple[int, str, Cost]] = []
+        arc_rows: list[list] = []      # [instance, name, parent, children, cost, lower]
         producers: list[list[int]] = []
         users: list[list[int]] = []
-        pending_lower: list[tuple[int, int]] = []  # (arc id, instance id) to patch
 
         # Depth first, each instance before the instances refining its arcs (ids follow that
         # order); an explicit stack, as hierarchies may be deeper than the recursion limit.
@@ -282,58 +283,72 @@ class _Loader:
             desc = self.descs[path]
             inst_id = len(instances)
             if upper is not None:
-                pending_lower.append((upper, inst_id))
-            node_ids = {}
-            first_node = len(nodes)
+                arc_rows[upper][5] = inst_id
+            node_ids: dict[str, int] = {}
+            first_node = len(node_rows)
             for decl in desc.nodes:
-                node_ids[decl.name] = len(nodes)
-                nodes.append(Node(len(nodes), inst_id, decl.name, decl.cost, (), ()))
+                node_ids[decl.name] = len(node_rows)
+                node_rows.append((inst_id, decl.name, decl.cost))
                 producers.append([])
                 users.append([])
-            first_arc = len(arcs)
-            decls: list[ArcDecl] = list(desc.arcs)
-            for decl in decls:
-                arc_id = len(arcs)
+            first_arc = len(arc_rows)
+            for decl in desc.arcs:
+                arc_id = len(arc_rows)
                 parent = node_ids[decl.parent]
-                children = tuple(node_ids[c] for c in decl.children)
+                children = tuple(map(node_ids.__getitem__, decl.children))
                 producers[parent].append(arc_id)
                 for c in children:
                     users[c].append(arc_id)
-                arcs.append(HyperArc(arc_id, inst_id, decl.name, parent, children, decl.cost,
-                                     None))
-            leaves = tuple(n for n in range(first_node, len(nodes)) if not producers[n])
+                arc_rows.append([inst_id, decl.name, parent, children, decl.cost, None])
+            leaves = tuple(n for n in range(first_node, len(node_rows)) if not producers[n])
             instances.append(GraphInstance(inst_id, scope, desc.name, self.display(path),
                                            node_ids[desc.root], upper, depth,
-                                           range(first_node, len(nodes)),
-                                           range(first_arc, len(arcs)), leaves))
+                                           range(first_node, len(node_rows)),
+                                           range(first_arc, len(arc_rows)), leaves))
             refined = []
-            for decl, arc_id in zip(decls, range(first_arc, len(arcs))):
-                lower = self.lower_of.get((path, decl.name))
+            lower_of = self.lower_of
+            for decl, arc_id in zip(desc.arcs, range(first_arc, len(arc_rows))):
+                lower = lower_of.get((path, decl.name))
                 if lower is not None:
                     refined.append((lower, f'{scope}:{decl.name}:{self.descs[lower].name}',
                                     arc_id, depth + 1))
             todo.extend(reversed(refined))
-        for arc_id, child in pending_lower:
-            a = arcs[arc_id]
-            arcs[arc_id] = HyperArc(a.id, a.instance, a.name, a.parent, a.children, a.cost,
-                                    child)
-        nodes = [Node(n.id, n.instance, n.name, n.cost, tuple(producers[n.id]),
-                      tuple(users[n.id])) for n in nodes]
+        nodes = tuple(Node(i, inst, name, cost, tuple(producers[i]), tuple(users[i]))
+                      for i, (inst, name, cost) in enumerate(node_rows))
+        arcs = tuple(HyperArc(i, *row) for i, row in enumerate(arc_rows))
         digest = hashlib.sha256()
+        top = self.top_dir + os.sep
         for path in sorted(self.raw):
-            digest.update(os.path.relpath(path, self.top_dir).encode() + b'\0')
+            # Files are absolute and normalised: below the top folder, the relative path
+            # is the rest of the string (os.path.relpath takes a good share of loading).
+            rel = path[len(top):] if path.startswith(top) else os.path.relpath(
+                path, self.top_dir)
+            digest.update(rel.encode() + b'\0')
             digest.update(self.raw[path] + b'\0')
-        graph = TaskGraph(self.display(self.top_path), tuple(instances), tuple(nodes), tuple(arcs),
+        graph = TaskGraph(self.display(self.top_path), tuple(instances), nodes, arcs,
                           tuple(p for p in self.problems if not p.is_error),
                           digest.hexdigest(), tuple(self.display(p) for p in sorted(self.raw)))
+        node_index, arc_index = graph.node_index, graph.arc_index
+        nodes_by_name, arcs_by_name = graph.nodes_by_name, graph.arcs_by_name
         for inst in instances:
-            graph.instance_by_scope[inst.scope] = inst.id
+            scope = inst.scope
+            graph.instance_by_scope[scope] = inst.id
             for n in inst.nodes:
-                graph.node_index[(inst.scope, nodes[n].name)] = n
-                graph.nodes_by_name.setdefault(nodes[n].name, []).append(n)
+                name = node_rows[n][1]
+                node_index[(scope, name)] = n
+                same = nodes_by_name.get(name)
+                if same is None:
+                    nodes_by_name[name] = [n]
+                else:
+                    same.append(n)
             for a in inst.arcs:
-                graph.arc_index[(inst.scope, arcs[a].name)] = a
-                graph.arcs_by_name.setdefault(arcs[a].name, []).append(a)
+                name = arc_rows[a][1]
+                arc_index[(scope, name)] = a
+                same = arcs_by_name.get(name)
+                if same is None:
+                    arcs_by_name[name] = [a]
+                else:
+                    same.append(a)
         return graph
 
 

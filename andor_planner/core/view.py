@@ -27,6 +27,23 @@ if TYPE_CHECKING:   # pragma: no cover
 SMALL_OFFER = 48
 
 
+class _Items(dict):
+    """The `Item` of each node (or arc) by id, made when first asked for: most items of a
+    large graph are never offered, and making them all would be a good part of loading."""
+
+    __slots__ = ('_kind', '_records', '_instances')
+
+    def __init__(self, kind: str, records, instances):
+        super().__init__()
+        self._kind, self._records, self._instances = kind, records, instances
+
+    def __missing__(self, i: int) -> Item:
+        record = self._records[i]
+        item = self[i] = Item(self._kind, i, self._instances[record.instance].scope,
+                              record.name)
+        return item
+
+
 class PlannerView:
     """Queries on the state of one run of a loaded task graph."""
 
@@ -46,10 +63,8 @@ class PlannerView:
         self._state = state
         self._costs = costs
         self.arc_agent = state.arc_agent
-        self._node_items = tuple(Item(NODE, n.id, graph.instances[n.instance].scope, n.name)
-                                 for n in graph.nodes)
-        self._arc_items = tuple(Item(HYPERARC, a.id, graph.instances[a.instance].scope,
-                                     a.name) for a in graph.arcs)
+        self._node_items = _Items(NODE, graph.nodes, graph.instances)
+        self._arc_items = _Items(HYPERARC, graph.arcs, graph.instances)
         self._plan_cache: tuple[int, list[PlanStep]] = (-1, [])
         self._forget_offers()
 
