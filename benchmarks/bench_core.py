@@ -107,7 +107,20 @@ def measure(path: str, lower_leaves: str) -> dict:
             'worst_report_ms': worst * 1e3, 'solved': planner.solved,
             'gc_collections': [s['collections'] for s in gc.get_stats()],
             'core': os.path.dirname(andor_planner.__file__),
-            'peak_rss_mib': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+            'peak_rss_mib': peak_rss_mib()}
+
+
+def peak_rss_mib() -> float:
+    """The process's peak resident memory. VmHWM belongs to the address space, which exec
+    renews; ru_maxrss would also count the parent's peak at fork time."""
+    try:
+        with open('/proc/self/status', encoding='ascii') as status:
+            for line in status:
+                if line.startswith('VmHWM:'):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def run_child(path: str, lower_leaves: str) -> dict:

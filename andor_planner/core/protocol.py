@@ -27,6 +27,11 @@ from .outcomes import Rejection, RejectionCode as Code
 # Plain ints in the hot paths (an IntEnum compares more slowly than an int).
 OPEN, FEASIBLE, SOLVED = int(Status.OPEN), int(Status.FEASIBLE), int(Status.SOLVED)
 
+# The containers an undo log entry can name (`ProtocolState._logged`); sets come last.
+(_STATUS, _CONSUMED, _ARC_SOLVED, _PENDING, _BLOCKED, _FAILURES, _LAST_FAILURE,
+ _FEASIBLE_SET, _ENABLED_SET) = range(9)
+_NODE_CODES = frozenset((_STATUS, _CONSUMED, _FEASIBLE_SET))
+
 
 class ProtocolState:
     """The mutable protocol state of one run (costs live in `costs.CostModel`)."""
@@ -99,6 +104,13 @@ class ProtocolState:
         self._active: dict[int, bool] = {}   # instance -> active, valid until a change
         #: Failures reported in this run (arcs with a count above 0).
         self.failed_arcs: set[int] = set()
+        #: The logged containers, by the code a log entry names.
+        self._logged = (self.status, self.consumed_by, self.arc_solved, self.pending,
+                        self.blocked, self.failures, self.last_failure, self.feasible_nodes,
+                        self.enabled_arcs)
+        #: The undo log of the change under way: (container code, key, old value) triples
+        #: in one flat list (a report leaves one list behind for undo, not a tuple per
+        #: change: on large graphs these survivors are what the garbage collector scans).
         self.log: list = []
         self.effects: list[str] = []
         self.dirty_nodes: set[int] = set()
@@ -106,9 +118,6 @@ class ProtocolState:
         self._run(self._activate_steps(0))
         self.log, self.effects = [], []
         self.dirty_nodes, self.dirty_arcs = set(), set()
-        # What revert marks as changed: a node for these containers, an arc for the rest.
-        self._node_containers = (id(self.status), id(self.consumed_by),
-                                 id(self.feasible_nodes))
         self._rebuild_offered()
 
     def _refill(self, name: str, values):
@@ -365,24 +374,27 @@ class ProtocolState:
 
     # ------------------------------------------------------------------------------------
     # changes (all logged)
-    def _put(self, container: list, key: int, value) -> None:
-        if container is self.status:   # activity depends on the upper arcs' parents
+    def _put(self, code: int, key: int, value) -> None:
+        if code == _STATUS:   # activity depends on the upper arcs' parents
             self._active.clear()
+        container = self._logged[code]
         old = container[key]
         if old != value or type(old) is not type(value):
-            self.log.append((container, key, old))
+            self.log.extend((code, key, old))
             container[key] = value
 
-    def _set_add(self, container: set, key: int) -> None:
+    def _set_add(self, code: int, key: int) -> None:
+        container = self._logged[code]
         if key not in container:
             self._active.clear()
-            self.log.append((container, key, False))
+            self.log.extend((code, key, False))
             container.add(key)
 
-    def _set_discard(self, container: set, key: int) -> None:
+    def _set_discard(self, code: int, key: int) -> None:
+        container = self._logged[code]
         if key in container:
             self._active.clear()
-            self.log.append((container, key, True))
+            self.log.extend((code, key, True))
             container.discard(key)
 
     def _arc_changed(self, a: int) -> None:
@@ -394,8 +406,8 @@ class ProtocolState:
     def fail_arc(self, a: int, agent: str, reason: str) -> None:
         """Arc a was tried and could not be done (logged, so undo takes it back)."""
         self.failed_arcs.add(a)
-        self._put(self.failures, a, self.failures[a] + 1)
-        self._put(self.last_failure, a, (agent, reason))
+        self._put(_FAILURES, a, self.failures[a] + 1)
+        self._put(_LAST_FAILURE, a, (agent, reason))
         self._active.clear()
         self._arc_changed(a)
 
@@ -414,21 +426,22 @@ class ProtocolState:
 
     def revert(self, log: list) -> None:
         """Undo the changes of `log` (newest first); the changed items become dirty."""
-        # Every entry is about a node (status, consumer, feasible set) or an arc (the
-        # rest); marking them all changed lets the offered set and the costs follow.
-        node_containers = self._node_containers
-        failures = self.failures
-        for container, key, old in reversed(log):
-            if isinstance(container, set):
+        logged = self._logged
+        for i in range(len(log) - 3, -1, -3):
+            code, key, old = log[i], log[i + 1], log[i + 2]
+            container = logged[code]
+            if code >= _FEASIBLE_SET:
                 if old:
                     container.add(key)
                 else:
                     container.discard(key)
             else:
                 container[key] = old
-                if container is failures and not old:
+                if code == _FAILURES and not old:
                     self.failed_arcs.discard(key)
-            if id(container) in node_containers:
+            # Every entry is about a node or an arc; marking them changed lets the
+            # offered set and the costs follow.
+            if code in _NODE_CODES:
                 self.dirty_nodes.add(key)
             else:
                 self.dirty_arcs.add(key)
@@ -458,11 +471,11 @@ class ProtocolState:
                 stack.append(sub)
 
     def _solve_node_steps(self, n: int) -> Iterator:
-        self._put(self.status, n, SOLVED)
-        self._set_discard(self.feasible_nodes, n)
+        self._put(_STATUS, n, SOLVED)
+        self._set_discard(_FEASIBLE_SET, n)
         self.dirty_nodes.add(n)
         for a in self.graph.nodes[n].users:
-            self._put(self.pending, a, self.pending[a] - 1)
+            self._put(_PENDING, a, self.pending[a] - 1)
             if self.pending[a] == 0:
                 yield self._maybe_enable_steps(a)
         upper = self.upper_of_root.get(n)
@@ -473,21 +486,21 @@ class ProtocolState:
 
     def _solve_arc_steps(self, a: int) -> Iterator:
         g = self.graph
-        self._put(self.arc_solved, a, True)
-        self._set_discard(self.enabled_arcs, a)
+        self._put(_ARC_SOLVED, a, True)
+        self._set_discard(_ENABLED_SET, a)
         self._arc_changed(a)
         for c in g.arcs[a].children:
-            self._put(self.consumed_by, c, a)
+            self._put(_CONSUMED, c, a)
             self.dirty_nodes.add(c)
             for b in g.nodes[c].users:
                 if b != a:
-                    self._put(self.blocked, b, self.blocked[b] + 1)
-                    self._set_discard(self.enabled_arcs, b)
+                    self._put(_BLOCKED, b, self.blocked[b] + 1)
+                    self._set_discard(_ENABLED_SET, b)
                     self._arc_changed(b)
         p = g.arcs[a].parent
         if self.status[p] == OPEN:
-            self._put(self.status, p, FEASIBLE)
-            self._set_add(self.feasible_nodes, p)
+            self._put(_STATUS, p, FEASIBLE)
+            self._set_add(_FEASIBLE_SET, p)
             self.dirty_nodes.add(p)
             if self.auto_solve_parents:
                 yield self._solve_node_steps(p)
@@ -495,7 +508,7 @@ class ProtocolState:
     def _maybe_enable_steps(self, a: int) -> Iterator:
         if self.pending[a] or self.blocked[a] or self.arc_solved[a]:
             return
-        self._set_add(self.enabled_arcs, a)
+        self._set_add(_ENABLED_SET, a)
         self.dirty_arcs.add(a)
         lower = self.graph.arcs[a].lower
         if lower is not None and self.status[self._parent[a]] == OPEN and \
@@ -513,8 +526,8 @@ class ProtocolState:
             if inst and self.lower_leaves == LowerLeaves.AUTO:
                 yield self._solve_node_steps(leaf)
             else:
-                self._put(self.status, leaf, FEASIBLE)
-                self._set_add(self.feasible_nodes, leaf)
+                self._put(_STATUS, leaf, FEASIBLE)
+                self._set_add(_FEASIBLE_SET, leaf)
                 self.dirty_nodes.add(leaf)
 
 
