@@ -145,6 +145,8 @@ class CostModel:
         self.arc_regret: list[Number] = [INF] * len(g.arcs)
         #: Items whose below was recomputed by the last `update` (a measure of its work).
         self.last_update_size = 0
+        #: Changes with every update (readers key caches of chain values on it).
+        self.version = 0
         #: Nodes and arcs whose regret changed since a reader last took them.
         self.touched_nodes: set[int] = set()
         self.touched_arcs: set[int] = set()
@@ -248,11 +250,25 @@ class CostModel:
                 [value(i, xs) for i in range(self._n, total)])
 
     def best_producer(self, n: int, xs: Optional[dict[int, Number]] = None) -> int:
-        """The producing arc of n that the least-cost solution uses (file order on ties)."""
-        value, base = self._value, self._n
+        """The producing arc of n that the least-cost solution uses (file order on ties).
+        `xs` caches below of chain nodes across calls (the plan asks for every node)."""
+        base, alpha, beta, frame, x_inf = self._n, self.alpha, self.beta, self.chains.frame, \
+            self.x_inf
         if xs is None:
             xs = {}
-        return min(self._producers[n], key=lambda a: (value(base + a, xs), a))
+        best, best_value = -1, INF
+        for a in self._producers[n]:
+            i = base + a
+            f, v = frame[i], beta[i]
+            if f >= 0 and alpha[i] != INF and not x_inf[f]:     # _value, inline
+                x = xs.get(f)
+                if x is None:
+                    x = xs[f] = self._chain_value(f)
+                if x + alpha[i] < v:
+                    v = x + alpha[i]
+            if best < 0 or v < best_value:
+                best, best_value = a, v
+        return best
 
     def frame_values(self) -> dict[int, Number]:
         """below of every chain node (O(graph)), for many `best_producer` calls."""
@@ -336,6 +352,7 @@ class CostModel:
     # ------------------------------------------------------------------------------------
     def recompute_all(self) -> None:
         """Every value from scratch (at the start and after a reset)."""
+        self.version += 1
         n_nodes = self._n
         chains = self.chains
         frame = chains.frame
@@ -405,6 +422,7 @@ class CostModel:
         below. So the upward pass starts at the changed items, the downward pass at the
         items whose below changed and at the producers of changed nodes.
         """
+        self.version += 1
         changed, moved, inf_moved = self._update_below(dirty_nodes, dirty_arcs)
         self._update_regrets(changed, dirty_nodes, moved, inf_moved)
 

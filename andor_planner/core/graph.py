@@ -6,10 +6,12 @@ lower graph named by several arcs is read once and instantiated once per arc.
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
+import gc
 import hashlib
 import os
-from typing import Optional
+from typing import Iterator, Optional
 
 from .costs import format_cost, static_best_cost
 from .graph_file import Cost, GraphDescription, read_graph_file
@@ -352,6 +354,24 @@ class _Loader:
         return graph
 
 
+@contextlib.contextmanager
+def collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector off for the block (and back as it was after).
+
+    Loading makes hundreds of thousands of long-lived objects and no garbage cycles; with
+    the collector on, every 25% of growth costs a full collection, a third of the time to
+    load a 10 000-leg table. (A program that loads once may also `gc.freeze()` after
+    loading, so that later collections skip the graph: see docs/performance.md.)
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def load_graph(path: str) -> TaskGraph:
     """Load a hierarchical AND/OR graph, or raise GraphLoadError listing every problem."""
     problems = check_graph(path)
@@ -363,6 +383,11 @@ def load_graph(path: str) -> TaskGraph:
 
 def check_graph(path: str) -> tuple[Optional[TaskGraph], list[Problem]]:
     """Read and check every file of a hierarchy. Returns (graph or None, all problems)."""
+    with collector_paused():
+        return _check_graph(path)
+
+
+def _check_graph(path: str) -> tuple[Optional[TaskGraph], list[Problem]]:
     loader = _Loader(path)
     loader.read_all()
     if any(p.is_error for p in loader.problems):

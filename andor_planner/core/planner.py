@@ -13,7 +13,7 @@ from typing import Iterable, Optional
 
 from .agents import AgentConfig
 from .costs import CostModel
-from .graph import TaskGraph
+from .graph import collector_paused, TaskGraph
 from .items import (FEASIBLE, HYPERARC, INF, Item, ItemKind, LOWER_LEAVES_MODES, NODE, OPEN,
                     PlanStep, SOLVED)
 from .names import NameResolver
@@ -60,15 +60,17 @@ class Planner(PlannerView):
             raise ValueError(f'lower_leaves must be one of {LOWER_LEAVES_MODES}, '
                              f'not {lower_leaves!r}')
         agents = agents or AgentConfig()
-        arc_agent = tuple(agents.agent_of(graph, a.id) for a in graph.arcs)
-        state = ProtocolState(graph, arc_agent, auto_solve_parents=auto_solve_parents,
-                              lower_leaves=lower_leaves, failures_to_block=failures_to_block)
-        costs = CostModel(graph, state, lower_leaves)
-        self._init_view(graph, agents, state, costs)
-        self._names = NameResolver(graph)
-        self.history: list[_Accepted] = []
-        self._revision = first_revision - 1
-        self.reset()
+        with collector_paused():     # like loading: many long-lived objects, no cycles
+            arc_agent = tuple(agents.agent_of(graph, a.id) for a in graph.arcs)
+            state = ProtocolState(graph, arc_agent, auto_solve_parents=auto_solve_parents,
+                                  lower_leaves=lower_leaves,
+                                  failures_to_block=failures_to_block)
+            costs = CostModel(graph, state, lower_leaves)
+            self._init_view(graph, agents, state, costs)
+            self._names = NameResolver(graph)
+            self.history: list[_Accepted] = []
+            self._revision = first_revision - 1
+            self.reset()
 
     def reset(self) -> None:
         """Back to the initial state: leaves of the top graph feasible, nothing solved."""
@@ -106,12 +108,12 @@ class Planner(PlannerView):
             found = self.resolve(kind, name, scope)
             if isinstance(found, Rejection):
                 return Outcome.rejected(kind, name, scope, found, agent)
-        item = self._node_items[found] if kind == NODE else self._arc_items[found]
-        rejection = self._state.why_rejected(kind, found)
-        if rejection is not None:
-            return Outcome.rejected(kind, name, item.scope, rejection, agent)
+            scope = g.scope_of_node(found) if kind == NODE else g.scope_of_arc(found)
         state = self._state
-        record = _Accepted(kind, item.scope, name, agent)
+        rejection = state.why_rejected(kind, found)
+        if rejection is not None:
+            return Outcome.rejected(kind, name, scope, rejection, agent)
+        record = _Accepted(kind, scope, name, agent)
         state.log, state.effects = record.log, []
         if kind == NODE:
             state.solve_node(found)
@@ -126,7 +128,7 @@ class Planner(PlannerView):
         reason = 'accepted'
         if kind == HYPERARC and agent is not None and agent != self.arc_agent[found]:
             reason = f'accepted (done by {agent}, planned for {self.arc_agent[found]})'
-        return Outcome(True, kind, name, item.scope, reason, agent, effects)
+        return Outcome(True, kind, name, scope, reason, agent, effects)
 
     def report_failure(self, name: str, scope: Optional[str] = None,
                        agent: Optional[str] = None, reason: str = '') -> Outcome:

@@ -72,6 +72,7 @@ class ProtocolState:
         self._arc_instance = tuple(a.instance for a in g.arcs)
         self._lower = tuple(a.lower for a in g.arcs)
         self._producers = tuple(n.producers for n in g.nodes)
+        self._users = tuple(n.users for n in g.nodes)
         self._upper = tuple(inst.upper_arc for inst in g.instances)
         self.reset()
 
@@ -115,9 +116,12 @@ class ProtocolState:
         self.effects: list[str] = []
         self.dirty_nodes: set[int] = set()
         self.dirty_arcs: set[int] = set()
+        #: Arcs that became enabled (for the offered set only).
+        self.enabled_changed: set[int] = set()
         self._run(self._activate_steps(0))
         self.log, self.effects = [], []
         self.dirty_nodes, self.dirty_arcs = set(), set()
+        self.enabled_changed = set()
         self._rebuild_offered()
 
     def _refill(self, name: str, values):
@@ -169,10 +173,13 @@ class ProtocolState:
         changed; a changed node may change whether the arcs producing it are offered (its
         status) and, for refined ones, the activity of their lower instances."""
         dirty_nodes, dirty_arcs = self.dirty_nodes, self.dirty_arcs
-        if not dirty_nodes and not dirty_arcs:
+        if not dirty_nodes and not dirty_arcs and not self.enabled_changed:
             return
         producers, lower, active = self._producers, self._lower, self.active
         arcs = set(dirty_arcs)
+        if self.enabled_changed:
+            arcs.update(self.enabled_changed)
+            self.enabled_changed = set()
         for n in dirty_nodes:
             arcs.update(producers[n])
         todo = []
@@ -474,9 +481,10 @@ class ProtocolState:
         self._put(_STATUS, n, SOLVED)
         self._set_discard(_FEASIBLE_SET, n)
         self.dirty_nodes.add(n)
-        for a in self.graph.nodes[n].users:
-            self._put(_PENDING, a, self.pending[a] - 1)
-            if self.pending[a] == 0:
+        pending = self.pending
+        for a in self._users[n]:
+            self._put(_PENDING, a, pending[a] - 1)
+            if pending[a] == 0:
                 yield self._maybe_enable_steps(a)
         upper = self.upper_of_root.get(n)
         if upper is not None and not self.arc_solved[upper] and self.arc_enabled(upper):
@@ -490,8 +498,9 @@ class ProtocolState:
         self._set_discard(_ENABLED_SET, a)
         self._arc_changed(a)
         for c in g.arcs[a].children:
+            # Consuming changes neither c's cost nor its offer (it is solved already);
+            # what it changes is the other users' (marked in _arc_changed).
             self._put(_CONSUMED, c, a)
-            self.dirty_nodes.add(c)
             for b in g.nodes[c].users:
                 if b != a:
                     self._put(_BLOCKED, b, self.blocked[b] + 1)
@@ -509,7 +518,7 @@ class ProtocolState:
         if self.pending[a] or self.blocked[a] or self.arc_solved[a]:
             return
         self._set_add(_ENABLED_SET, a)
-        self.dirty_arcs.add(a)
+        self.enabled_changed.add(a)      # its offer may change, its cost does not
         lower = self.graph.arcs[a].lower
         if lower is not None and self.status[self._parent[a]] == OPEN and \
                 self._active_now(self._arc_instance[a]):

@@ -66,6 +66,7 @@ class PlannerView:
         self._node_items = _Items(NODE, graph.nodes, graph.instances)
         self._arc_items = _Items(HYPERARC, graph.arcs, graph.instances)
         self._plan_cache: tuple[int, list[PlanStep]] = (-1, [])
+        self._frame_cache: tuple[int, dict] = (-1, {})
         self._forget_offers()
 
     def _forget_offers(self) -> None:
@@ -222,7 +223,15 @@ class PlannerView:
         return self._costs.inputs[a]
 
     def best_producer(self, n: int) -> int:
-        return self._costs.best_producer(n)
+        """The producing arc of n that the least-cost solution uses (file order on ties)."""
+        return self._costs.best_producer(n, self._frames())
+
+    def _frames(self) -> dict:
+        """below of chain nodes, as far as asked for, until the costs change."""
+        version = self._costs.version
+        if self._frame_cache[0] != version:
+            self._frame_cache = (version, {})
+        return self._frame_cache[1]
 
     def feasible(self) -> list[tuple[Item, Optional[Number]]]:
         """Offered items with their costs: nodes first, then arcs, each in file order."""
@@ -285,6 +294,9 @@ class PlannerView:
         """The least-cost remaining solution, children before parents (a fresh list; the
         computation is cached until the state changes)."""
         if self._plan_cache[0] != self.revision:
+            frames = self._frames()
+            if not frames:      # the plan reads most chain nodes: all at once, in O(chains)
+                frames.update(self._costs.frame_values())
             self._plan_cache = (self.revision, least_cost_plan(self))
         return list(self._plan_cache[1])
 
