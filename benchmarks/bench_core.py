@@ -3,7 +3,7 @@
 
 Usage:
     python benchmarks/bench_core.py [REFERENCE_GRAPHS_DIR] [--json] [--repeats R]
-                                    [--only NAME[,NAME...]] [--quick]
+                                    [--only NAME[,NAME...]] [--quick] [--baseline DIR]
 
 Each case runs in a fresh child process (so peak RSS is the case's own): load and first
 feasible set, then a full cheapest-policy run (the SPEC 8 client: least cost, nodes before
@@ -11,6 +11,10 @@ arcs on ties, then file order), where one report = the report plus the feasible 
 costs that the policy reads, and the policy's choice of the next item. With ``--repeats``
 the cases run round-robin (case 1, case 2, ..., case 1, case 2, ...) and every figure is
 the median over the repeats: on a shared machine the noise then hits all cases alike.
+
+With ``--baseline DIR`` (a checkout of another commit) every case also runs with DIR's
+planning core, interleaved with this one's, and is reported as ``<graph>@baseline``: before
+and after figures from one session on one machine.
 
 The human-readable table is the default. With ``--json`` one JSON object per line and
 graph, with the keys ``graph`` (``flat-100`` ... ``hierarchical-10000``, ``kitchen`` when
@@ -33,7 +37,7 @@ import time
 from typing import Optional
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
+ROOT = os.path.dirname(HERE)
 
 #: (graph key, kind, legs or reference file, lower_leaves); the keys of --json.
 TABLES = [('flat-100', 'flat', 100, 'auto'),
@@ -123,8 +127,8 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run_child(path: str, lower_leaves: str) -> dict:
-    out = subprocess.run([sys.executable, __file__, '--child', path, lower_leaves],
+def run_child(path: str, lower_leaves: str, root: str = ROOT) -> dict:
+    out = subprocess.run([sys.executable, __file__, '--child', path, lower_leaves, root],
                          capture_output=True, text=True)
     if out.returncode:
         last = out.stderr.strip().splitlines()[-1:]
@@ -165,8 +169,10 @@ HEADER = (f'{"graph":<26} {"inst":>5} {"nodes":>6} {"arcs":>6} {"load ms":>9} '
 def main(argv: Optional[list[str]] = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == '--child':
+        sys.path.insert(0, argv[3])         # the planning core to measure
         print(json.dumps(measure(argv[1], argv[2])))
         return
+    sys.path.insert(0, ROOT)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('reference', nargs='?', help='folder of the reference graphs')
     parser.add_argument('--json', action='store_true', help='one JSON object per line')
@@ -174,6 +180,8 @@ def main(argv: Optional[list[str]] = None) -> None:
                         help='interleaved runs per case (figures are medians)')
     parser.add_argument('--only', default='', help='comma-separated graph keys')
     parser.add_argument('--quick', action='store_true', help='only the issue-10 cases')
+    parser.add_argument('--baseline', metavar='DIR',
+                        help='also run every case with the core of this checkout')
     args = parser.parse_args(argv)
     from andor_planner.core.generate import write_table
 
@@ -190,16 +198,21 @@ def main(argv: Optional[list[str]] = None) -> None:
                 if (only and key not in only) or (args.quick and key != 'kitchen'):
                     continue
                 cases.append((key, os.path.join(args.reference, rel), mode))
-        results: dict[str, list[dict]] = {key: [] for key, _, _ in cases}
+        roots = [('', ROOT)]
+        if args.baseline:
+            roots.append(('@baseline', os.path.abspath(args.baseline)))
+        results: dict[str, list[dict]] = {key + suffix: [] for key, _, _ in cases
+                                          for suffix, _ in roots}
         for _ in range(max(1, args.repeats)):
             for key, path, mode in cases:
-                results[key].append(run_child(path, mode))
+                for suffix, root in roots:
+                    results[key + suffix].append(run_child(path, mode, root))
         if not args.json:
             print(f'python {sys.version.split()[0]}, {os.cpu_count()} cpus, '
                   f'{os.uname().machine}, {max(1, args.repeats)} interleaved repeat(s), '
                   'medians')
             print(HEADER)
-        for key, _, _ in cases:
+        for key in results:
             r = combine(results[key])
             if args.json:
                 print(json.dumps({'graph': key, **r}), flush=True)
