@@ -119,18 +119,19 @@ class CostModel:
         self._dp_users = state.dp_users
         self._parent = tuple(a.parent for a in g.arcs)
         self._producers = tuple(n.producers for n in g.nodes)
-        #: The producers of each node as item numbers (N + arc).
-        self._producer_items = tuple(tuple(n_nodes + a for a in p) for p in self._producers)
         # The protocol refills these in place (never replaces them).
         self._status = state.status
         self._can_run = state.can_run
         self._users = tuple(n.users for n in g.nodes)
-        order = self._topological_order(g)
+        ints = list(range(n_nodes + len(g.arcs)))
+        order = self._topological_order(g, ints)
         # The propagation heaps hold bare ranks (int comparisons are cheaper than tuples).
+        # Ranks and item numbers come from one list of ints (on a large graph most are
+        # above the small ints Python shares: 28 bytes each, per list, otherwise).
         self._at_rank = order
-        self._rank = [0] * len(order)
+        self._rank = ints[:]
         for r, item in enumerate(order):
-            self._rank[item] = r
+            self._rank[item] = ints[r]
         self.chains = decompose(n_nodes, g.root, self._producers, self._dp_users,
                                 self.inputs, self._parent,
                                 tuple(n.instance for n in g.nodes), order)
@@ -156,23 +157,23 @@ class CostModel:
         self._below_statics = (
             n_nodes, self._rank, self._at_rank, self.alpha, self.beta, self._dp_users,
             self._parent, c.frame, c.chain_of, c.pos_of, c.ext_users, self._status,
-            self._can_run, self.node_own, self.arc_own, self._producer_items, c.ext_plain,
+            self._can_run, self.node_own, self.arc_own, self._producers, c.ext_plain,
             c.ext_chain, c.fin)
         self._regret_statics = (
             n_nodes, self._rank, self._at_rank, self.regret, self.arc_regret,
-            self._producers, self._producer_items, self.inputs, c.block_arcs,
+            self._producers, self.inputs, c.block_arcs,
             self.touched_nodes, self.touched_arcs, self._status, self._parent,
             self.node_own, self._dp_users, self.alpha, self.beta, c.frame, self.x_inf,
             self._root)
 
-    def _topological_order(self, g: 'TaskGraph') -> list[int]:
+    def _topological_order(self, g: 'TaskGraph', ints: list[int]) -> list[int]:
         """Items (nodes 0..N-1, arcs N..) with inputs before arcs and arcs before their
         parents; leaves first, then breadth-first, so that nodes a change cannot reach
         tend to come before it."""
         n_nodes = self._n
         total = n_nodes + len(g.arcs)
         indegree = [len(p) for p in self._producers] + [len(i) for i in self.inputs]
-        order = [i for i in range(total) if indegree[i] == 0]
+        order = [ints[i] for i in range(total) if indegree[i] == 0]
         k = 0
         while k < len(order):
             item = order[k]
@@ -181,7 +182,7 @@ class CostModel:
                 for a in self._dp_users[item]:
                     indegree[n_nodes + a] -= 1
                     if indegree[n_nodes + a] == 0:
-                        order.append(n_nodes + a)
+                        order.append(ints[n_nodes + a])
             else:
                 p = self._parent[item - n_nodes]
                 indegree[p] -= 1
@@ -432,7 +433,7 @@ class CostModel:
         whose value may have moved, and the spines whose value became or stopped being
         INF."""
         (n_nodes, rank, at_rank, alpha, beta, dp_users, parent, frame, chain_of, pos_of,
-         ext_users, status, can_run, node_own, arc_own, producer_items, ext_plain,
+         ext_users, status, can_run, node_own, arc_own, producers, ext_plain,
          ext_chain, fin) = self._below_statics
         heappush, heappop = heapq.heappush, heapq.heappop
         chain_value = self._chain_value
@@ -460,11 +461,12 @@ class CostModel:
                 st = status[item]
                 if st == SOLVED:
                     a, b = INF, 0
-                elif st == FEASIBLE or not producer_items[item]:
+                elif st == FEASIBLE or not producers[item]:
                     a, b = INF, node_own[item]
                 else:
                     a = b = INF
-                    for x in producer_items[item]:
+                    for x in producers[item]:
+                        x += n_nodes
                         v = alpha[x]
                         if v < a:
                             a = v
@@ -548,18 +550,20 @@ class CostModel:
         """Downwards, parents first. A changed below[p] changes the regret of every arc
         producing p; a changed arc_below changes that arc's regret; a moved chain value
         changes the regrets in the blocks above it that depend on its actual value."""
-        (n_nodes, rank, at_rank, regret, arc_regret, producers, producer_items, inputs,
+        (n_nodes, rank, at_rank, regret, arc_regret, producers, inputs,
          block_arcs, touched_nodes, touched_arcs, status, parent, node_own, dp_users, alpha,
          beta, frame, x_inf, root) = self._regret_statics
         heappush, heappop = heapq.heappush, heapq.heappop
         seeds: list[int] = []
         for item in changed:
             if item < n_nodes:
-                seeds.extend(producer_items[item])
+                for a in producers[item]:
+                    seeds.append(n_nodes + a)
             else:
                 seeds.append(item)
         for n in dirty_nodes:
-            seeds.extend(producer_items[n])
+            for a in producers[n]:
+                seeds.append(n_nodes + a)
         for chain, pos in moved:
             mixed = chain.mixed
             if mixed and mixed[-1] >= pos:

@@ -269,10 +269,13 @@ class _Loader:
 
     def build(self) -> TaskGraph:
         instances: list[GraphInstance] = []
-        # Rows first, records once at the end: a frozen record costs a call per field to
-        # make, and producers, users and the refining instance are known only then.
-        node_rows: list[tuple[int, str, Cost]] = []
-        arc_rows: list[list] = []      # [instance, name, parent, children, cost, lower]
+        # Two passes: ids, parents, children, producers and users first, then each record
+        # once (a frozen record costs a call per field to make, and producers, users and
+        # the refining instance are only known at the end).
+        order: list[tuple[GraphDescription, int]] = []     # (file, instance) in id order
+        parents: list[int] = []
+        children: list[tuple[int, ...]] = []
+        lowers: list[Optional[int]] = []
         producers: list[list[int]] = []
         users: list[list[int]] = []
 
@@ -280,44 +283,53 @@ class _Loader:
         # order); an explicit stack, as hierarchies may be deeper than the recursion limit.
         todo: list[tuple[str, str, Optional[int], int]] = [
             (self.top_path, self.descs[self.top_path].name, None, 0)]
+        lower_of = self.lower_of
         while todo:
             path, scope, upper, depth = todo.pop()
             desc = self.descs[path]
             inst_id = len(instances)
             if upper is not None:
-                arc_rows[upper][5] = inst_id
-            node_ids: dict[str, int] = {}
-            first_node = len(node_rows)
-            for decl in desc.nodes:
-                node_ids[decl.name] = len(node_rows)
-                node_rows.append((inst_id, decl.name, decl.cost))
+                lowers[upper] = inst_id
+            first_node = len(producers)
+            node_ids = {decl.name: first_node + k for k, decl in enumerate(desc.nodes)}
+            for _ in desc.nodes:
                 producers.append([])
                 users.append([])
-            first_arc = len(arc_rows)
-            for decl in desc.arcs:
-                arc_id = len(arc_rows)
-                parent = node_ids[decl.parent]
-                children = tuple(map(node_ids.__getitem__, decl.children))
-                producers[parent].append(arc_id)
-                for c in children:
-                    users[c].append(arc_id)
-                arc_rows.append([inst_id, decl.name, parent, children, decl.cost, None])
-            leaves = tuple(n for n in range(first_node, len(node_rows)) if not producers[n])
-            instances.append(GraphInstance(inst_id, scope, desc.name, self.display(path),
-                                           node_ids[desc.root], upper, depth,
-                                           range(first_node, len(node_rows)),
-                                           range(first_arc, len(arc_rows)), leaves))
+            first_arc = len(parents)
             refined = []
-            lower_of = self.lower_of
-            for decl, arc_id in zip(desc.arcs, range(first_arc, len(arc_rows))):
+            for decl in desc.arcs:
+                arc_id = len(parents)
+                parent = node_ids[decl.parent]
+                kids = tuple(map(node_ids.__getitem__, decl.children))
+                producers[parent].append(arc_id)
+                for c in kids:
+                    users[c].append(arc_id)
+                parents.append(parent)
+                children.append(kids)
+                lowers.append(None)
                 lower = lower_of.get((path, decl.name))
                 if lower is not None:
                     refined.append((lower, f'{scope}:{decl.name}:{self.descs[lower].name}',
                                     arc_id, depth + 1))
+            leaves = tuple(n for n in range(first_node, len(producers)) if not producers[n])
+            instances.append(GraphInstance(inst_id, scope, desc.name, self.display(path),
+                                           node_ids[desc.root], upper, depth,
+                                           range(first_node, len(producers)),
+                                           range(first_arc, len(parents)), leaves))
+            order.append((desc, inst_id))
             todo.extend(reversed(refined))
-        nodes = tuple(Node(i, inst, name, cost, tuple(producers[i]), tuple(users[i]))
-                      for i, (inst, name, cost) in enumerate(node_rows))
-        arcs = tuple(HyperArc(i, *row) for i, row in enumerate(arc_rows))
+        nodes: list[Node] = []
+        arcs: list[HyperArc] = []
+        for desc, inst_id in order:
+            for decl in desc.nodes:
+                n = len(nodes)
+                nodes.append(Node(n, inst_id, decl.name, decl.cost, tuple(producers[n]),
+                                  tuple(users[n])))
+            for decl in desc.arcs:
+                a = len(arcs)
+                arcs.append(HyperArc(a, inst_id, decl.name, parents[a], children[a],
+                                     decl.cost, lowers[a]))
+        del producers, users
         digest = hashlib.sha256()
         top = self.top_dir + os.sep
         for path in sorted(self.raw):
@@ -327,8 +339,8 @@ class _Loader:
                 path, self.top_dir)
             digest.update(rel.encode() + b'\0')
             digest.update(self.raw[path] + b'\0')
-        graph = TaskGraph(self.display(self.top_path), tuple(instances), nodes, arcs,
-                          tuple(p for p in self.problems if not p.is_error),
+        graph = TaskGraph(self.display(self.top_path), tuple(instances), tuple(nodes),
+                          tuple(arcs), tuple(p for p in self.problems if not p.is_error),
                           digest.hexdigest(), tuple(self.display(p) for p in sorted(self.raw)))
         node_index, arc_index = graph.node_index, graph.arc_index
         nodes_by_name, arcs_by_name = graph.nodes_by_name, graph.arcs_by_name
@@ -336,7 +348,7 @@ class _Loader:
             scope = inst.scope
             graph.instance_by_scope[scope] = inst.id
             for n in inst.nodes:
-                name = node_rows[n][1]
+                name = nodes[n].name
                 node_index[(scope, name)] = n
                 same = nodes_by_name.get(name)
                 if same is None:
@@ -344,7 +356,7 @@ class _Loader:
                 else:
                     same.append(n)
             for a in inst.arcs:
-                name = arc_rows[a][1]
+                name = arcs[a].name
                 arc_index[(scope, name)] = a
                 same = arcs_by_name.get(name)
                 if same is None:

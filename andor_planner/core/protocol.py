@@ -49,9 +49,9 @@ class ProtocolState:
         self.refined = tuple(a.lower is not None for a in g.arcs)
         # A refined arc is done by whoever does its lower graph's arcs, not by its agent.
         self._arcs_of_agent: dict[str, list[int]] = {}
-        for a, agent in enumerate(arc_agent):
-            if not self.refined[a]:
-                self._arcs_of_agent.setdefault(agent, []).append(a)
+        for arc, agent in zip(g.arcs, arc_agent):
+            if arc.lower is None:          # (the record's int: no new object per arc)
+                self._arcs_of_agent.setdefault(agent, []).append(arc.id)
         #: Agents marked unavailable, with the reason. The cell's state, not the run's: it
         #: is kept across reset and is not part of the undo history.
         self.unavailable: dict[str, str] = {}
