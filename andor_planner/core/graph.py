@@ -6,10 +6,12 @@ lower graph named by several arcs is read once and instantiated once per arc.
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
+import gc
 import hashlib
 import os
-from typing import Optional
+from typing import Iterator, Optional
 
 from .costs import format_cost, static_best_cost
 from .graph_file import ArcDecl, Cost, GraphDescription, read_graph_file
@@ -357,74 +359,119 @@ class _Loader:
 
     def build(self) -> TaskGraph:
         instances: list[GraphInstance] = []
-        nodes: list[Node] = []
-        arcs: list[HyperArc] = []
+        # Two passes: ids, parents, children, producers and users first, then each record
+        # once (a frozen record costs a call per field to make, and producers, users and
+        # the refining instance are only known at the end).
+        order: list[tuple[GraphDescription, int]] = []     # (file, instance) in id order
+        parents: list[int] = []
+        children: list[tuple[int, ...]] = []
+        lowers: list[Optional[int]] = []
         producers: list[list[int]] = []
         users: list[list[int]] = []
-        pending_lower: list[tuple[int, int]] = []  # (arc id, instance id) to patch
 
         # Depth first, each instance before the instances refining its arcs (ids follow that
         # order); an explicit stack, as hierarchies may be deeper than the recursion limit.
         todo: list[tuple[str, str, Optional[int], int]] = [
             (self.top_path, self.descs[self.top_path].name, None, 0)]
+        lower_of = self.lower_of
         while todo:
             path, scope, upper, depth = todo.pop()
             desc = self.descs[path]
             inst_id = len(instances)
             if upper is not None:
-                pending_lower.append((upper, inst_id))
-            node_ids = {}
-            first_node = len(nodes)
-            for decl in desc.nodes:
-                node_ids[decl.name] = len(nodes)
-                nodes.append(Node(len(nodes), inst_id, decl.name, decl.cost, (), ()))
+                lowers[upper] = inst_id
+            first_node = len(producers)
+            node_ids = {decl.name: first_node + k for k, decl in enumerate(desc.nodes)}
+            for _ in desc.nodes:
                 producers.append([])
                 users.append([])
-            first_arc = len(arcs)
-            decls: list[ArcDecl] = list(desc.arcs)
-            for decl in decls:
-                arc_id = len(arcs)
-                parent = node_ids[decl.parent]
-                children = tuple(node_ids[c] for c in decl.children)
-                producers[parent].append(arc_id)
-                for c in children:
-                    users[c].append(arc_id)
-                arcs.append(HyperArc(arc_id, inst_id, decl.name, parent, children, decl.cost,
-                                     None))
-            leaves = tuple(n for n in range(first_node, len(nodes)) if not producers[n])
-            instances.append(GraphInstance(inst_id, scope, desc.name, self.display(path),
-                                           node_ids[desc.root], upper, depth,
-                                           range(first_node, len(nodes)),
-                                           range(first_arc, len(arcs)), leaves))
+            first_arc = len(parents)
             refined = []
-            for decl, arc_id in zip(decls, range(first_arc, len(arcs))):
-                lower = self.lower_of.get((path, decl.name))
+            for decl in desc.arcs:
+                arc_id = len(parents)
+                parent = node_ids[decl.parent]
+                kids = tuple(map(node_ids.__getitem__, decl.children))
+                producers[parent].append(arc_id)
+                for c in kids:
+                    users[c].append(arc_id)
+                parents.append(parent)
+                children.append(kids)
+                lowers.append(None)
+                lower = lower_of.get((path, decl.name))
                 if lower is not None:
                     refined.append((lower, f'{scope}:{decl.name}:{self.descs[lower].name}',
                                     arc_id, depth + 1))
+            leaves = tuple(n for n in range(first_node, len(producers)) if not producers[n])
+            instances.append(GraphInstance(inst_id, scope, desc.name, self.display(path),
+                                           node_ids[desc.root], upper, depth,
+                                           range(first_node, len(producers)),
+                                           range(first_arc, len(parents)), leaves))
+            order.append((desc, inst_id))
             todo.extend(reversed(refined))
-        for arc_id, child in pending_lower:
-            a = arcs[arc_id]
-            arcs[arc_id] = HyperArc(a.id, a.instance, a.name, a.parent, a.children, a.cost,
-                                    child)
-        nodes = [Node(n.id, n.instance, n.name, n.cost, tuple(producers[n.id]),
-                      tuple(users[n.id])) for n in nodes]
+        nodes: list[Node] = []
+        arcs: list[HyperArc] = []
+        for desc, inst_id in order:
+            for decl in desc.nodes:
+                n = len(nodes)
+                nodes.append(Node(n, inst_id, decl.name, decl.cost, tuple(producers[n]),
+                                  tuple(users[n])))
+            for decl in desc.arcs:
+                a = len(arcs)
+                arcs.append(HyperArc(a, inst_id, decl.name, parents[a], children[a],
+                                     decl.cost, lowers[a]))
+        del producers, users
         digest = hashlib.sha256()
+        top = self.top_dir + os.sep
         for path in sorted(self.raw):
-            digest.update(os.path.relpath(path, self.top_dir).encode() + b'\0')
+            # Files are absolute and normalised: below the top folder, the relative path
+            # is the rest of the string (os.path.relpath takes a good share of loading).
+            rel = path[len(top):] if path.startswith(top) else os.path.relpath(
+                path, self.top_dir)
+            digest.update(rel.encode() + b'\0')
             digest.update(self.raw[path] + b'\0')
-        graph = TaskGraph(self.display(self.top_path), tuple(instances), tuple(nodes), tuple(arcs),
-                          tuple(p for p in self.problems if not p.is_error),
+        graph = TaskGraph(self.display(self.top_path), tuple(instances), tuple(nodes),
+                          tuple(arcs), tuple(p for p in self.problems if not p.is_error),
                           digest.hexdigest(), tuple(self.display(p) for p in sorted(self.raw)))
+        node_index, arc_index = graph.node_index, graph.arc_index
+        nodes_by_name, arcs_by_name = graph.nodes_by_name, graph.arcs_by_name
         for inst in instances:
-            graph.instance_by_scope[inst.scope] = inst.id
+            scope = inst.scope
+            graph.instance_by_scope[scope] = inst.id
             for n in inst.nodes:
-                graph.node_index[(inst.scope, nodes[n].name)] = n
-                graph.nodes_by_name.setdefault(nodes[n].name, []).append(n)
+                name = nodes[n].name
+                node_index[(scope, name)] = n
+                same = nodes_by_name.get(name)
+                if same is None:
+                    nodes_by_name[name] = [n]
+                else:
+                    same.append(n)
             for a in inst.arcs:
-                graph.arc_index[(inst.scope, arcs[a].name)] = a
-                graph.arcs_by_name.setdefault(arcs[a].name, []).append(a)
+                name = arcs[a].name
+                arc_index[(scope, name)] = a
+                same = arcs_by_name.get(name)
+                if same is None:
+                    arcs_by_name[name] = [a]
+                else:
+                    same.append(a)
         return graph
+
+
+@contextlib.contextmanager
+def collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector off for the block (and back as it was after).
+
+    Loading makes hundreds of thousands of long-lived objects and no garbage cycles; with
+    the collector on, every 25% of growth costs a full collection, a third of the time to
+    load a 10 000-leg table. (A program that loads once may also `gc.freeze()` after
+    loading, so that later collections skip the graph: see docs/performance.md.)
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def load_graph(path: str, *, allow_outside: bool = False) -> TaskGraph:
@@ -443,6 +490,11 @@ def check_graph(path: str, *, allow_outside: bool = False
     Lower graphs are read only from the top graph's folder and its subfolders unless
     `allow_outside` (a graph file naming ``../../etc/x`` must not get it read and its words
     quoted in errors)."""
+    with collector_paused():
+        return _check_graph(path, allow_outside)
+
+
+def _check_graph(path: str, allow_outside: bool) -> tuple[Optional[TaskGraph], list[Problem]]:
     loader = _Loader(path, allow_outside)
     loader.read_all()
     if any(p.is_error for p in loader.problems):

@@ -13,7 +13,7 @@ from typing import Iterable, Optional
 
 from .agents import AgentConfig
 from .costs import CostModel
-from .graph import TaskGraph
+from .graph import collector_paused, TaskGraph
 from .items import (FEASIBLE, HYPERARC, INF, Item, ItemKind, LOWER_LEAVES_MODES, NODE, OPEN,
                     PlanStep, SOLVED)
 from .names import NameResolver
@@ -62,22 +62,26 @@ class Planner(PlannerView):
             raise ValueError(f'lower_leaves must be one of {LOWER_LEAVES_MODES}, '
                              f'not {lower_leaves!r}')
         agents = agents or AgentConfig()
-        arc_agent = tuple(agents.agent_of(graph, a.id) for a in graph.arcs)
-        state = ProtocolState(graph, arc_agent, auto_solve_parents=auto_solve_parents,
-                              lower_leaves=lower_leaves, failures_to_block=failures_to_block,
-                              unavailable={agent: why for agent, why in (unavailable or {}).items()
-                                           if agent in agents.agents})
-        costs = CostModel(graph, state, lower_leaves)
-        self._init_view(graph, agents, state, costs)
-        self._names = NameResolver(graph)
-        self.history: list[_Accepted] = []
-        self._revision = first_revision - 1
-        self.reset()
+        with collector_paused():     # like loading: many long-lived objects, no cycles
+            arc_agent = tuple(agents.agent_of(graph, a.id) for a in graph.arcs)
+            state = ProtocolState(graph, arc_agent, auto_solve_parents=auto_solve_parents,
+                                  lower_leaves=lower_leaves,
+                                  failures_to_block=failures_to_block,
+                                  unavailable={agent: why for agent, why
+                                               in (unavailable or {}).items()
+                                               if agent in agents.agents})
+            costs = CostModel(graph, state, lower_leaves)
+            self._init_view(graph, agents, state, costs)
+            self._names = NameResolver(graph)
+            self.history: list[_Accepted] = []
+            self._revision = first_revision - 1
+            self.reset()
 
     def reset(self) -> None:
         """Back to the initial state: leaves of the top graph feasible, nothing solved."""
         self._state.reset()
         self._costs.recompute_all()
+        self._forget_offers()
         self.history = []
         self._accepted = 0
         self._revision += 1
@@ -96,19 +100,25 @@ class Planner(PlannerView):
             return Outcome.rejected(str(kind), name, scope, Rejection(
                 Code.UNKNOWN_KIND, f'unknown report kind {kind!r}; a report names a node '
                 'or a hyperarc'))
-        kind = ItemKind(kind)
+        if type(kind) is not ItemKind:
+            kind = ItemKind(kind)
         if agent is not None and agent not in self.agents.agents:
             return Outcome.rejected(kind, name, scope, _unknown_agent(agent, self.agents),
                                     agent)
-        found = self.resolve(kind, name, scope)
-        if isinstance(found, Rejection):
-            return Outcome.rejected(kind, name, scope, found, agent)
-        item = self.node_item(found) if kind == NODE else self.arc_item(found)
-        rejection = self._state.why_rejected(kind, found)
-        if rejection is not None:
-            return Outcome.rejected(kind, name, item.scope, rejection, agent)
+        g = self.graph
+        # A scoped name that exists is the common case (clients echo what was offered).
+        found = None if scope is None else (
+            g.node_index if kind == NODE else g.arc_index).get((scope, name))
+        if found is None:
+            found = self.resolve(kind, name, scope)
+            if isinstance(found, Rejection):
+                return Outcome.rejected(kind, name, scope, found, agent)
+            scope = g.scope_of_node(found) if kind == NODE else g.scope_of_arc(found)
         state = self._state
-        record = _Accepted(kind, item.scope, name, agent)
+        rejection = state.why_rejected(kind, found)
+        if rejection is not None:
+            return Outcome.rejected(kind, name, scope, rejection, agent)
+        record = _Accepted(kind, scope, name, agent)
         state.log, state.effects = record.log, []
         if kind == NODE:
             state.solve_node(found)
@@ -123,7 +133,7 @@ class Planner(PlannerView):
         reason = 'accepted'
         if kind == HYPERARC and agent is not None and agent != self.arc_agent[found]:
             reason = f'accepted (done by {agent}, planned for {self.arc_agent[found]})'
-        return Outcome(True, kind, name, item.scope, reason, agent, effects)
+        return Outcome(True, kind, name, scope, reason, agent, effects)
 
     def report_failure(self, name: str, scope: Optional[str] = None,
                        agent: Optional[str] = None, reason: str = '') -> Outcome:

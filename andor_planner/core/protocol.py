@@ -9,10 +9,14 @@ for the upper arc's children, and solving its root solves the upper arc.
 
 Every change goes through `_put` / `_set_add` / `_set_discard`, which log the old value, so
 taking a report back is replaying its log backwards. The nodes and arcs whose state changed
-are collected in ``dirty_nodes`` / ``dirty_arcs`` for the cost model.
+are collected in ``dirty_nodes`` / ``dirty_arcs`` for the cost model; from them, after each
+change, the activity of the lower instances and the offered items (kept in file order) are
+brought up to date, so that reading the offered set costs nothing like the graph's size.
 """
 from __future__ import annotations
 
+import bisect
+import heapq
 from typing import Iterator, Optional
 
 from .graph import TaskGraph
@@ -22,6 +26,11 @@ from .outcomes import Rejection, RejectionCode as Code
 
 # Plain ints in the hot paths (an IntEnum compares more slowly than an int).
 OPEN, FEASIBLE, SOLVED = int(Status.OPEN), int(Status.FEASIBLE), int(Status.SOLVED)
+
+# The containers an undo log entry can name (`ProtocolState._logged`); sets come last.
+(_STATUS, _CONSUMED, _ARC_SOLVED, _PENDING, _BLOCKED, _FAILURES, _LAST_FAILURE,
+ _FEASIBLE_SET, _ENABLED_SET) = range(9)
+_NODE_CODES = frozenset((_STATUS, _CONSUMED, _FEASIBLE_SET))
 
 
 class ProtocolState:
@@ -41,9 +50,9 @@ class ProtocolState:
         self.refined = tuple(a.lower is not None for a in g.arcs)
         # A refined arc is done by whoever does its lower graph's arcs, not by its agent.
         self._arcs_of_agent: dict[str, list[int]] = {}
-        for a, agent in enumerate(arc_agent):
-            if not self.refined[a]:
-                self._arcs_of_agent.setdefault(agent, []).append(a)
+        for arc, agent in zip(g.arcs, arc_agent):
+            if arc.lower is None:          # (the record's int: no new object per arc)
+                self._arcs_of_agent.setdefault(agent, []).append(arc.id)
         #: Agents marked unavailable, with the reason. The cell's state, not the run's: it
         #: is kept across reset and is not part of the undo history.
         self.unavailable: dict[str, str] = dict(unavailable or {})
@@ -62,40 +71,169 @@ class ProtocolState:
         self._parent = tuple(a.parent for a in g.arcs)
         self._node_instance = tuple(n.instance for n in g.nodes)
         self._arc_instance = tuple(a.instance for a in g.arcs)
+        self._lower = tuple(a.lower for a in g.arcs)
+        self._producers = tuple(n.producers for n in g.nodes)
+        self._users = tuple(n.users for n in g.nodes)
+        self._upper = tuple(inst.upper_arc for inst in g.instances)
         self.reset()
 
     def reset(self) -> None:
-        """Back to the initial state: leaves of the top graph feasible, nothing solved."""
+        """Back to the initial state: leaves of the top graph feasible, nothing solved.
+
+        The containers are refilled in place, so that the cost model can hold on to them.
+        """
         g = self.graph
         n_nodes, n_arcs = len(g.nodes), len(g.arcs)
-        self.status: list[int] = [OPEN] * n_nodes
-        self.consumed_by: list[int] = [-1] * n_nodes
-        self.arc_solved: list[bool] = [False] * n_arcs
-        self.pending: list[int] = [len(a.children) for a in g.arcs]
+        refill = self._refill
+        self.status: list[int] = refill('status', [OPEN] * n_nodes)
+        self.consumed_by: list[int] = refill('consumed_by', [-1] * n_nodes)
+        self.arc_solved: list[bool] = refill('arc_solved', [False] * n_arcs)
+        self.pending: list[int] = refill('pending', [len(a.children) for a in g.arcs])
         #: How many of an arc's children other arcs consumed (>0: it can no longer run).
-        self.blocked: list[int] = [0] * n_arcs
+        self.blocked: list[int] = refill('blocked', [0] * n_arcs)
         #: Failures reported per arc, and the last one's (agent, reason).
-        self.failures: list[int] = [0] * n_arcs
-        self.last_failure: list[Optional[tuple[str, str]]] = [None] * n_arcs
+        self.failures: list[int] = refill('failures', [0] * n_arcs)
+        self.last_failure: list[Optional[tuple[str, str]]] = refill('last_failure',
+                                                                    [None] * n_arcs)
         #: Derived, never logged: the arc is not solved, not blocked by a consumed child or
         #: by failures, and its agent is available. What the cost model asks.
-        self.can_run: list[bool] = [True] * n_arcs
+        self.can_run: list[bool] = refill('can_run', [True] * n_arcs)
         for agent in self.unavailable:
             for a in self._arcs_of_agent.get(agent, ()):
                 self.can_run[a] = False
-        self.feasible_nodes: set[int] = set()
-        self.enabled_arcs: set[int] = set()
+        self.feasible_nodes: set[int] = refill('feasible_nodes', set())
+        self.enabled_arcs: set[int] = refill('enabled_arcs', set())
         self._active: dict[int, bool] = {}   # instance -> active, valid until a change
+        #: Failures reported in this run (arcs with a count above 0).
+        self.failed_arcs: set[int] = set()
+        #: The logged containers, by the code a log entry names.
+        self._logged = (self.status, self.consumed_by, self.arc_solved, self.pending,
+                        self.blocked, self.failures, self.last_failure, self.feasible_nodes,
+                        self.enabled_arcs)
+        #: The undo log of the change under way: (container code, key, old value) triples
+        #: in one flat list (a report leaves one list behind for undo, not a tuple per
+        #: change: on large graphs these survivors are what the garbage collector scans).
         self.log: list = []
         self.effects: list[str] = []
         self.dirty_nodes: set[int] = set()
         self.dirty_arcs: set[int] = set()
+        #: Arcs that became enabled (for the offered set only).
+        self.enabled_changed: set[int] = set()
         self._run(self._activate_steps(0))
         self.log, self.effects = [], []
         self.dirty_nodes, self.dirty_arcs = set(), set()
+        self.enabled_changed = set()
+        self._rebuild_offered()
+
+    def _refill(self, name: str, values):
+        """The container `name`, created or (if it exists) given these values in place."""
+        existing = getattr(self, name, None)
+        if existing is None:
+            return values
+        if isinstance(existing, set):
+            existing.clear()
+            existing.update(values)
+        else:
+            existing[:] = values
+        return existing
+
+    def _rebuild_offered(self) -> None:
+        """Instance activity and the offered items, from scratch."""
+        g = self.graph
+        #: Per instance: active (its upper arc, and every one above it, feasible and not
+        #: solved). Derived, kept current after every change.
+        self.active: list[bool] = [True] * len(g.instances)
+        for inst in range(1, len(g.instances)):    # upper instances have smaller ids
+            upper = self._upper[inst]
+            self.active[inst] = self.arc_enabled(upper) and self.active[
+                self._arc_instance[upper]]
+        #: The offered nodes and arcs, in file order, and membership by id.
+        self.offered_nodes: list[int] = sorted(
+            n for n in self.feasible_nodes if self.active[self._node_instance[n]])
+        self.offered_arcs: list[int] = sorted(
+            a for a in self.enabled_arcs if self._offered_now(a))
+        self._node_on = [False] * len(g.nodes)
+        for n in self.offered_nodes:
+            self._node_on[n] = True
+        self._arc_on = [False] * len(g.arcs)
+        for a in self.offered_arcs:
+            self._arc_on[a] = True
+        #: Items whose offer started or stopped since a reader last took them (the view
+        #: keeps its list of offers with costs from these).
+        self.toggled_nodes: set[int] = set()
+        self.toggled_arcs: set[int] = set()
+
+    def _offered_now(self, a: int) -> bool:
+        return (a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
+                and not self.refined[a] and self.failures[a] < self.failures_to_block
+                and self.active[self._arc_instance[a]])
+
+    def _refresh_offered(self) -> None:
+        """Bring activity and the offered items up to date after a change. Only changed
+        items are looked at: an arc whose enablement or failures changed is itself marked
+        changed; a changed node may change whether the arcs producing it are offered (its
+        status) and, for refined ones, the activity of their lower instances."""
+        dirty_nodes, dirty_arcs = self.dirty_nodes, self.dirty_arcs
+        if not dirty_nodes and not dirty_arcs and not self.enabled_changed:
+            return
+        producers, lower, active = self._producers, self._lower, self.active
+        arcs = set(dirty_arcs)
+        if self.enabled_changed:
+            arcs.update(self.enabled_changed)
+            self.enabled_changed = set()
+        for n in dirty_nodes:
+            arcs.update(producers[n])
+        todo = []
+        for a in arcs:
+            if lower[a] is not None:
+                todo.append(lower[a])
+        nodes = dirty_nodes
+        if todo:
+            nodes = set(dirty_nodes)
+            g = self.graph
+            # Upper instances first (smaller ids): a changed one passes its change on to
+            # the instances refining its arcs.
+            heapq.heapify(todo)
+            done: set[int] = set()
+            while todo:
+                inst = heapq.heappop(todo)
+                if inst in done:
+                    continue
+                done.add(inst)
+                upper = self._upper[inst]
+                now = self.arc_enabled(upper) and active[self._arc_instance[upper]]
+                if now == active[inst]:
+                    continue
+                active[inst] = now
+                instance = g.instances[inst]
+                nodes.update(instance.nodes)
+                arcs.update(instance.arcs)
+                for a in instance.arcs:
+                    if lower[a] is not None:
+                        heapq.heappush(todo, lower[a])
+        status, node_on, of = self.status, self._node_on, self._node_instance
+        for n in nodes:
+            on = status[n] == FEASIBLE and active[of[n]]
+            if on != node_on[n]:
+                node_on[n] = on
+                _toggle(self.offered_nodes, n, on)
+                self.toggled_nodes.add(n)
+        arc_on, enabled, parent, refined = (self._arc_on, self.enabled_arcs, self._parent,
+                                            self.refined)
+        failures, limit, arc_instance = self.failures, self.failures_to_block, \
+            self._arc_instance
+        for a in arcs:
+            on = (a in enabled and status[parent[a]] == OPEN and not refined[a]
+                  and failures[a] < limit and active[arc_instance[a]])
+            if on != arc_on[a]:
+                arc_on[a] = on
+                _toggle(self.offered_arcs, a, on)
+                self.toggled_arcs.add(a)
 
     def take_changes(self) -> tuple[set[int], set[int]]:
-        """The nodes and arcs changed since the last call (for the cost model)."""
+        """The nodes and arcs changed since the last call (for the cost model); brings
+        the offered items up to date first."""
+        self._refresh_offered()
         changed = self.dirty_nodes, self.dirty_arcs
         self.dirty_nodes, self.dirty_arcs = set(), set()
         return changed
@@ -108,6 +246,10 @@ class ProtocolState:
 
     def instance_active(self, inst: int) -> bool:
         """A lower instance is active while its upper arc is feasible and unsolved."""
+        return self.active[inst]
+
+    def _active_now(self, inst: int) -> bool:
+        """`instance_active` in the middle of a change, before `active` is refreshed."""
         if not inst:
             return True
         known = self._active.get(inst)
@@ -137,33 +279,26 @@ class ProtocolState:
         return a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
 
     def node_offered(self, n: int) -> bool:
-        return self.status[n] == FEASIBLE and self.instance_active(self._node_instance[n])
+        return self._node_on[n]
 
     def arc_offered(self, a: int) -> bool:
-        return (self.arc_enabled(a) and not self.refined[a] and not self.failed_out(a)
-                and self.instance_active(self._arc_instance[a]))
+        return self._arc_on[a]
 
     def failed_out(self, a: int) -> bool:
         """The arc failed often enough to be blocked."""
         return self.failures[a] >= self.failures_to_block
 
     def feasible_node_ids(self) -> list[int]:
-        active, of = self.instance_active, self._node_instance
-        return [n for n in sorted(self.feasible_nodes) if active(of[n])]
+        return list(self.offered_nodes)
 
     def feasible_arc_ids(self) -> list[int]:
-        active, of = self.instance_active, self._arc_instance
-        status, parent, refined = self.status, self._parent, self.refined
-        failures, limit = self.failures, self.failures_to_block
-        return [a for a in sorted(self.enabled_arcs)
-                if status[parent[a]] == OPEN and not refined[a] and failures[a] < limit
-                and active(of[a])]
+        return list(self.offered_arcs)
 
     def failed_arc_ids(self) -> list[int]:
         """Arcs blocked by failures that could otherwise run now or later (not solved, no
         child consumed), in file order."""
-        return [a for a, count in enumerate(self.failures)
-                if count >= self.failures_to_block and not self.arc_solved[a]]
+        return sorted(a for a in self.failed_arcs
+                      if self.failures[a] >= self.failures_to_block and not self.arc_solved[a])
 
     def consumer_of_child(self, a: int) -> tuple[int, int]:
         """(child, consuming arc) for a blocked arc: the first child another arc took."""
@@ -247,24 +382,27 @@ class ProtocolState:
 
     # ------------------------------------------------------------------------------------
     # changes (all logged)
-    def _put(self, container: list, key: int, value) -> None:
-        if container is self.status:   # activity depends on the upper arcs' parents
+    def _put(self, code: int, key: int, value) -> None:
+        if code == _STATUS:   # activity depends on the upper arcs' parents
             self._active.clear()
+        container = self._logged[code]
         old = container[key]
         if old != value or type(old) is not type(value):
-            self.log.append((container, key, old))
+            self.log.extend((code, key, old))
             container[key] = value
 
-    def _set_add(self, container: set, key: int) -> None:
+    def _set_add(self, code: int, key: int) -> None:
+        container = self._logged[code]
         if key not in container:
             self._active.clear()
-            self.log.append((container, key, False))
+            self.log.extend((code, key, False))
             container.add(key)
 
-    def _set_discard(self, container: set, key: int) -> None:
+    def _set_discard(self, code: int, key: int) -> None:
+        container = self._logged[code]
         if key in container:
             self._active.clear()
-            self.log.append((container, key, True))
+            self.log.extend((code, key, True))
             container.discard(key)
 
     def _arc_changed(self, a: int) -> None:
@@ -275,8 +413,9 @@ class ProtocolState:
 
     def fail_arc(self, a: int, agent: str, reason: str) -> None:
         """Arc a was tried and could not be done (logged, so undo takes it back)."""
-        self._put(self.failures, a, self.failures[a] + 1)
-        self._put(self.last_failure, a, (agent, reason))
+        self.failed_arcs.add(a)
+        self._put(_FAILURES, a, self.failures[a] + 1)
+        self._put(_LAST_FAILURE, a, (agent, reason))
         self._active.clear()
         self._arc_changed(a)
 
@@ -295,19 +434,24 @@ class ProtocolState:
 
     def revert(self, log: list) -> None:
         """Undo the changes of `log` (newest first); the changed items become dirty."""
-        node_state = (self.status, self.consumed_by)
-        arc_state = (self.arc_solved, self.blocked, self.failures)
-        for container, key, old in reversed(log):
-            if isinstance(container, set):
+        logged = self._logged
+        for i in range(len(log) - 3, -1, -3):
+            code, key, old = log[i], log[i + 1], log[i + 2]
+            container = logged[code]
+            if code >= _FEASIBLE_SET:
                 if old:
                     container.add(key)
                 else:
                     container.discard(key)
-                continue
-            container[key] = old
-            if any(container is c for c in node_state):
+            else:
+                container[key] = old
+                if code == _FAILURES and not old:
+                    self.failed_arcs.discard(key)
+            # Every entry is about a node or an arc; marking them changed lets the
+            # offered set and the costs follow.
+            if code in _NODE_CODES:
                 self.dirty_nodes.add(key)
-            elif any(container is c for c in arc_state):
+            else:
                 self.dirty_arcs.add(key)
         for a in self.dirty_arcs:
             self._arc_changed(a)
@@ -335,12 +479,13 @@ class ProtocolState:
                 stack.append(sub)
 
     def _solve_node_steps(self, n: int) -> Iterator:
-        self._put(self.status, n, SOLVED)
-        self._set_discard(self.feasible_nodes, n)
+        self._put(_STATUS, n, SOLVED)
+        self._set_discard(_FEASIBLE_SET, n)
         self.dirty_nodes.add(n)
-        for a in self.graph.nodes[n].users:
-            self._put(self.pending, a, self.pending[a] - 1)
-            if self.pending[a] == 0:
+        pending = self.pending
+        for a in self._users[n]:
+            self._put(_PENDING, a, pending[a] - 1)
+            if pending[a] == 0:
                 yield self._maybe_enable_steps(a)
         upper = self.upper_of_root.get(n)
         if upper is not None and not self.arc_solved[upper] and self.arc_enabled(upper):
@@ -350,21 +495,22 @@ class ProtocolState:
 
     def _solve_arc_steps(self, a: int) -> Iterator:
         g = self.graph
-        self._put(self.arc_solved, a, True)
-        self._set_discard(self.enabled_arcs, a)
+        self._put(_ARC_SOLVED, a, True)
+        self._set_discard(_ENABLED_SET, a)
         self._arc_changed(a)
         for c in g.arcs[a].children:
-            self._put(self.consumed_by, c, a)
-            self.dirty_nodes.add(c)
+            # Consuming changes neither c's cost nor its offer (it is solved already);
+            # what it changes is the other users' (marked in _arc_changed).
+            self._put(_CONSUMED, c, a)
             for b in g.nodes[c].users:
                 if b != a:
-                    self._put(self.blocked, b, self.blocked[b] + 1)
-                    self._set_discard(self.enabled_arcs, b)
+                    self._put(_BLOCKED, b, self.blocked[b] + 1)
+                    self._set_discard(_ENABLED_SET, b)
                     self._arc_changed(b)
         p = g.arcs[a].parent
         if self.status[p] == OPEN:
-            self._put(self.status, p, FEASIBLE)
-            self._set_add(self.feasible_nodes, p)
+            self._put(_STATUS, p, FEASIBLE)
+            self._set_add(_FEASIBLE_SET, p)
             self.dirty_nodes.add(p)
             if self.auto_solve_parents:
                 yield self._solve_node_steps(p)
@@ -372,11 +518,11 @@ class ProtocolState:
     def _maybe_enable_steps(self, a: int) -> Iterator:
         if self.pending[a] or self.blocked[a] or self.arc_solved[a]:
             return
-        self._set_add(self.enabled_arcs, a)
-        self.dirty_arcs.add(a)
+        self._set_add(_ENABLED_SET, a)
+        self.enabled_changed.add(a)      # its offer may change, its cost does not
         lower = self.graph.arcs[a].lower
         if lower is not None and self.status[self._parent[a]] == OPEN and \
-                self.instance_active(self._arc_instance[a]):
+                self._active_now(self._arc_instance[a]):
             yield self._activate_steps(lower)
 
     def _activate_steps(self, inst: int) -> Iterator:
@@ -390,6 +536,15 @@ class ProtocolState:
             if inst and self.lower_leaves == LowerLeaves.AUTO:
                 yield self._solve_node_steps(leaf)
             else:
-                self._put(self.status, leaf, FEASIBLE)
-                self._set_add(self.feasible_nodes, leaf)
+                self._put(_STATUS, leaf, FEASIBLE)
+                self._set_add(_FEASIBLE_SET, leaf)
                 self.dirty_nodes.add(leaf)
+
+
+def _toggle(offered: list[int], item: int, on: bool) -> None:
+    """Insert item into, or remove it from, a sorted list of ids."""
+    at = bisect.bisect_left(offered, item)
+    if on:
+        offered.insert(at, item)
+    else:
+        del offered[at]
