@@ -24,12 +24,17 @@ andor_planner:
     lower_leaves: "auto"
     # Journal of accepted reports, replayed on start-up; empty: none.
     journal_file: ""
-    # Publish the Graphviz DOT of the state on ~/graph_dot.
+    # Publish the Graphviz DOT of the state on ~/graph_dot (built only while someone
+    # subscribes to it).
     publish_dot: true
     # Least seconds between two publications of the latched state (bursts of reports cost
     # one publication; the latest state always goes out). 0: after every change.
     publish_period: 0.005
     # The same for ~/graph_dot, which is large and slow to build.
+    # On big graphs it also goes out at most every ten times it takes to build.
     dot_period: 0.5
+    # Graphs of more than 2000 nodes and hyper-arcs: least seconds between two plans that
+    # ~/feasible takes progress and human_needed from (0: after every change, any size).
+    progress_period: 1.0
     # Seconds between two /diagnostics messages (0.1 to 60).
     diagnostics_period: 1.0

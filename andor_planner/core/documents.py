@@ -41,10 +41,21 @@ def step_json(step: PlanStep) -> dict:
     return out
 
 
-def _status(planner: PlannerView, plan: list[PlanStep]) -> dict:
+def plan_summary(planner: PlannerView, plan: list[PlanStep]) -> dict:
+    """What the status fields take from the plan: progress (reports accepted, steps left)
+    and whether the human has a step in it."""
     done = planner.accepted_count
     remaining = len(plan)
     total = done + remaining
+    return {'progress': {'done': done, 'remaining': remaining,
+                         'fraction': round(done / total, 4) if total else 1.0},
+            'human_needed': any(s.agent == planner.agents.human for s in plan)}
+
+
+def status_fields(planner: PlannerView, summary: dict) -> dict:
+    """The run's status as ~/feasible and ~/get_plan show it; `summary` is
+    `plan_summary`'s (of this state's plan, or of an earlier one: see the node's
+    progress_period)."""
     return {
         'graph': planner.graph.top.scope,
         'revision': planner.revision,
@@ -52,12 +63,15 @@ def _status(planner: PlannerView, plan: list[PlanStep]) -> dict:
         'dead_end': planner.dead_end,
         'dead_end_reason': planner.dead_end_reason(),
         'remaining_cost': cost_json(planner.remaining_cost),
-        'progress': {'done': done, 'remaining': remaining,
-                     'fraction': round(done / total, 4) if total else 1.0},
-        'human_needed': any(s.agent == planner.agents.human for s in plan),
+        'progress': summary['progress'],
+        'human_needed': summary['human_needed'],
         'blocked': blocked_json(planner),
         'agents': agents_json(planner),
     }
+
+
+def _status(planner: PlannerView, plan: list[PlanStep]) -> dict:
+    return status_fields(planner, plan_summary(planner, plan))
 
 
 def blocked_json(planner: PlannerView) -> list[dict]:

@@ -23,6 +23,8 @@ AGENT_AVAILABILITY = 'agent_availability'
 # Latched state out (std_msgs/String).
 FEASIBLE = 'feasible'
 ASSIGNMENTS = 'assignments'
+#: What changed in ~/feasible since the document before (andor_planner/feasible_delta/1).
+FEASIBLE_DELTA = 'feasible_delta'
 GRAPH_DOT = 'graph_dot'
 NEXT_ACTION = 'next_action'          # per agent: <agent>/next_action
 # Answers out (std_msgs/String JSON, one per report item, undo and reset).
@@ -45,6 +47,11 @@ REPORT_QUEUE_DEPTH = 10000
 #: counting its answers through a burst would miss some.
 EVENTS_QUEUE_DEPTH = REPORT_QUEUE_DEPTH
 
+#: Deltas follow each other: a client applies them in order from the latched ~/feasible,
+#: so the queue holds a few seconds of changes at the node's fastest (one per 5 ms); a
+#: client that falls further behind sees a gap in the revisions and reads ~/feasible again.
+DELTA_QUEUE_DEPTH = 1000
+
 #: Reliable, keep-last 1, transient_local: a subscriber that joins late gets the last state.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -57,6 +64,10 @@ REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPORT_QUEUE_DEPT
 EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+#: ~/feasible_delta: reliable, volatile (a delta is of use only after the document before).
+DELTA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DELTA_QUEUE_DEPTH,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
 DIAGNOSTICS_QOS = 10
 
 

@@ -123,6 +123,13 @@ PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
     'dot_period': (0.5, _descriptor(
         'The same for ~/graph_dot, which is large and slow to build.',
         float_range=(0.0, 60.0))),
+    'progress_period': (1.0, _descriptor(
+        'On graphs of more than 2000 nodes and hyper-arcs, least seconds between two '
+        'computations of the plan that ~/feasible takes progress and human_needed from (a '
+        'plan of 10 000 legs takes tens of milliseconds): in between they are those of the '
+        'last plan computed, and ~/feasible is published again, at the same revision, when '
+        'they are brought up to date. Smaller graphs, and 0, compute it after every change.',
+        float_range=(0.0, 60.0))),
     'diagnostics_period': (1.0, _descriptor(
         'Seconds between two messages on /diagnostics.', float_range=(0.1, 60.0))),
 }

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import gc
 import sys
 import threading
 import time
@@ -21,6 +22,7 @@ from typing import Iterator, Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
 import rclpy.logging
 from rclpy.node import Node
@@ -30,19 +32,20 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from ..core.agents import AgentConfig
-from ..core.documents import (assignments_document, dumps, event_document, feasible_document,
-                              plan_document, scoped_name)
+from ..core.documents import (assignments_document, dumps, event_document, plan_document,
+                              plan_summary, scoped_name)
 from ..core.dot import to_dot
+from ..core.feasible_delta import FeasibleWriter
 from ..core.outcomes import Outcome, Rejection, RejectionCode
 from ..core.planner import LOWER_LEAVES_MODES
 from ..core.problems import ReportFormatError
 from ..core.session import Session
 from .coalescer import Coalescer
 from .diagnostics import planner_status, ReportCounts
-from .interface import (ASSIGNMENTS, DIAGNOSTICS, DIAGNOSTICS_QOS, EVENTS, EVENTS_QOS,
-                        FEASIBLE, GET_PLAN, GRAPH_DOT, LATCHED_QOS, next_action_topic,
-                        NODE_NAME, private, REPORT_QOS, REPORT_QUEUE_DEPTH, REPORT_TOPICS,
-                        RESET, UNDO)
+from .interface import (ASSIGNMENTS, DELTA_QOS, DIAGNOSTICS, DIAGNOSTICS_QOS, EVENTS,
+                        EVENTS_QOS, FEASIBLE, FEASIBLE_DELTA, GET_PLAN, GRAPH_DOT, LATCHED_QOS,
+                        next_action_topic, NODE_NAME, private, REPORT_QOS, REPORT_QUEUE_DEPTH,
+                        REPORT_TOPICS, RESET, UNDO)
 from .parameters import (load_agent_config, load_task_graph, LoadedGraph, PARAMETERS,
                          PlannerConfigError)
 from .process import (EXIT_USAGE, ignore_late_interrupts, init_ros, RosArgumentsError,
@@ -59,6 +62,16 @@ GIL_SWITCH_INTERVAL = 0.001
 #: Reports the worker applies in one go (one journal fsync, one state publication): bounds
 #: the delay a batch adds to the answer of its first report.
 MAX_BATCH = 100
+#: Graphs up to this many nodes and hyper-arcs get the plan behind ~/feasible's progress
+#: after every change (it takes well under a millisecond there); bigger ones at most every
+#: progress_period seconds.
+PROGRESS_EXACT_ITEMS = 2000
+#: Building the DOT may take at most this share of the node's time: on a big graph (an
+#: 11 MB picture at 10 000 legs) it goes out less often than dot_period.
+DOT_TIME_SHARE = 0.1
+#: Seconds between two looks for a ~/graph_dot subscriber while a picture is owed (the
+#: publisher's matched event says so at once; this is in case it never comes).
+DOT_RECHECK_PERIOD = 1.0
 #: The `source` of the events the node sends of its own accord.
 JOURNAL_SOURCE = 'journal'
 GRAPH_SWITCH_SOURCE = 'graph_file'
@@ -75,7 +88,8 @@ class PlannerNode(Node):
         graph_file (string, '' = shipped example; settable at run time), agents_file,
         human_suffix, human_agent, robot_agent, auto_solve_parents, lower_leaves ('auto' or
         'report'), journal_file (all read-only), publish_dot (bool), publish_period (double,
-        0 to 1 s), dot_period (double, 0 to 60 s), diagnostics_period (double, 0.1 to 60 s).
+        0 to 1 s), dot_period (double, 0 to 60 s), progress_period (double, 0 to 60 s),
+        diagnostics_period (double, 0.1 to 60 s).
 
     Subscriptions (std_msgs/String, taken serialized so the size limit applies before
     decoding; reliable, volatile, keep-last REPORT_QUEUE_DEPTH):
@@ -85,7 +99,10 @@ class PlannerNode(Node):
         ~/feasible, ~/assignments (JSON), ~/<agent>/next_action (``scope:arc`` or ''),
         ~/graph_dot (DOT text): std_msgs/String, latched (reliable, transient_local, depth
         1), published when the planner's state changed, at most every publish_period
-        (dot_period) seconds, always the latest state.
+        (dot_period) seconds, always the latest state; the DOT only while someone
+        subscribes to it.
+        ~/feasible_delta (JSON, reliable, volatile, depth DELTA_QUEUE_DEPTH): what changed
+        in ~/feasible, beside each of its publications, while someone subscribes to it.
         ~/events (std_msgs/String JSON, reliable, volatile, depth EVENTS_QUEUE_DEPTH): every
         report, undo and reset, accepted or rejected with a code and the reason (an
         accepted one only once it is in the journal); a graph switch; a journal that can no
@@ -114,6 +131,17 @@ class PlannerNode(Node):
         self._counts = ReportCounts()
         self._published_revision: Optional[int] = None
         self._dot_revision: Optional[int] = None
+        # The feasible documents of the current run, item by item, and their deltas.
+        self._writer: Optional[FeasibleWriter] = None
+        self._delta_follows = False         # the last document's delta was published
+        # The plan summary ~/feasible shows: (planner, revision, summary, when computed).
+        self._summary: Optional[tuple[object, int, dict, float]] = None
+        self._published_summary: Optional[dict] = None
+        self._dot_owed = False              # a state change whose DOT nobody took yet
+        self._dot_wanted = False            # a ~/graph_dot subscriber appeared
+        self._dot_period = 0.0
+        self._dot_recheck_at = 0.0
+        self._frozen_session: Optional[Session] = None
         self._journal_error_told: Optional[str] = None
         self._rejections_second = 0
         self._rejections_in_second = 0
@@ -135,6 +163,7 @@ class PlannerNode(Node):
         self._log_start()
         self._publish_state(force=True)
         self._tell_journal_error()
+        self._freeze_long_lived()
         self._worker = threading.Thread(target=self._work, name='andor_planner reports',
                                         daemon=True)
         self._worker.start()
@@ -197,8 +226,12 @@ class PlannerNode(Node):
 
     def _create_endpoints(self) -> None:
         self._feasible_pub = self._latched_publisher(FEASIBLE)
+        self._delta_pub = self.create_publisher(String, private(FEASIBLE_DELTA), DELTA_QOS)
         self._assignments_pub = self._latched_publisher(ASSIGNMENTS)
-        self._dot_pub = self._latched_publisher(GRAPH_DOT)
+        # The DOT is built only for a subscriber: the publisher says when one appears.
+        self._dot_pub = self.create_publisher(
+            String, private(GRAPH_DOT), LATCHED_QOS,
+            event_callbacks=PublisherEventCallbacks(matched=self._on_dot_matched))
         self._next_action_pubs = {agent: self._latched_publisher(next_action_topic(agent))
                                   for agent in self._agents.agents}
         self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
@@ -206,7 +239,9 @@ class PlannerNode(Node):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, private(DIAGNOSTICS),
                                                       DIAGNOSTICS_QOS)
         self._state_out = Coalescer(self._param('publish_period'), self._publish_latched)
-        self._dot_out = Coalescer(self._param('dot_period'), self._publish_dot)
+        self._dot_period = self._param('dot_period')
+        self._dot_out = Coalescer(self._dot_period, self._publish_dot)
+        self._progress_period = self._param('progress_period')
         for topic, kind in REPORT_TOPICS.items():
             # raw=True: the callback gets the serialized message, so an oversized one is
             # refused before it is decoded at all.
@@ -273,11 +308,29 @@ class PlannerNode(Node):
         self._was_solved, self._was_dead_end = solved, dead_end
 
     def _publish_latched(self) -> None:
+        """~/feasible (and its delta), ~/assignments and the next actions, when the state
+        or the plan summary changed since they were last published."""
         planner = self._session.planner
-        if planner.revision == self._published_revision:
+        summary = self._plan_summary(planner)
+        new_state = planner.revision != self._published_revision
+        if not new_state and summary == self._published_summary:
             return
-        self._published_revision = planner.revision
-        self._feasible_pub.publish(String(data=dumps(feasible_document(planner))))
+        self._published_revision, self._published_summary = planner.revision, summary
+        if self._writer is None or self._writer.planner is not planner:
+            self._writer = FeasibleWriter(planner)
+            self._delta_follows = False
+        self._feasible_pub.publish(String(data=self._writer.text(summary)))
+        if new_state:
+            self._publish_assignments(planner)
+        # A delta only for a subscriber; one who comes after a gap gets every item.
+        if self._delta_pub.get_subscription_count() > 0:
+            self._delta_pub.publish(String(data=self._writer.delta(
+                full=not self._delta_follows)))
+            self._delta_follows = True
+        else:
+            self._delta_follows = False
+
+    def _publish_assignments(self, planner) -> None:
         assignments = planner.assignments()
         self._assignments_pub.publish(
             String(data=dumps(assignments_document(planner, assignments))))
@@ -288,12 +341,87 @@ class PlannerNode(Node):
                 self._next_action[agent] = action
                 publisher.publish(String(data=action))
 
+    # ------------------------------------------------------------------------------------
+    # the plan summary (progress, human_needed)
+    def _progress_lags(self, planner) -> bool:
+        """Whether ~/feasible may show the summary of an earlier plan (a big graph)."""
+        graph = planner.graph
+        return self._progress_period > 0 and \
+            len(graph.nodes) + len(graph.arcs) > PROGRESS_EXACT_ITEMS
+
+    def _plan_summary(self, planner) -> dict:
+        """The summary ~/feasible shows now: this state's, or on a big graph the last one
+        computed (the worker brings it up to date when `_progress_due_in` says so)."""
+        held = self._summary
+        if held is not None and held[0] is planner and (
+                held[1] == planner.revision or self._progress_lags(planner)):
+            return held[2]
+        return self._compute_summary(planner)
+
+    def _compute_summary(self, planner) -> dict:
+        summary = plan_summary(planner, planner.plan())
+        self._summary = (planner, planner.revision, summary, time.monotonic())
+        return summary
+
+    def _progress_due_in(self) -> Optional[float]:
+        """Seconds until the shown plan summary is to be brought up to date (<= 0: now),
+        None when it is up to date."""
+        held, planner = self._summary, self._session.planner
+        if held is None or held[0] is not planner or held[1] == planner.revision:
+            return None
+        return held[3] + self._progress_period - time.monotonic()
+
+    def _refresh_progress_if_due(self) -> None:
+        due = self._progress_due_in()
+        if due is not None and due <= 0:
+            self._compute_summary(self._session.planner)
+            self._state_out.changed()
+
+    # ------------------------------------------------------------------------------------
+    # the picture
     def _publish_dot(self) -> None:
         planner = self._session.planner
         if not self._param('publish_dot') or planner.revision == self._dot_revision:
+            self._dot_owed = False
             return
+        if self._dot_pub.get_subscription_count() == 0:
+            self._dot_owed = True       # built when someone subscribes (see _work)
+            return
+        self._dot_owed = False
         self._dot_revision = planner.revision
+        started = time.monotonic()
         self._dot_pub.publish(String(data=to_dot(planner)))
+        # The next one waits at least DOT_TIME_SHARE's inverse times as long as this took.
+        self._dot_out.period = max(self._dot_period,
+                                   (time.monotonic() - started) / DOT_TIME_SHARE)
+
+    def _on_dot_matched(self, info) -> None:
+        """Executor callback: a ~/graph_dot subscriber appeared (or left)."""
+        if info.current_count_change > 0:
+            with self._queue_changed:
+                self._dot_wanted = True
+                self._queue_changed.notify()
+
+    def _offer_dot(self) -> None:
+        """The worker, under the lock: a picture owed and now wanted goes out (at once, or
+        when dot_period since the last one ends)."""
+        wanted, self._dot_wanted = self._dot_wanted, False
+        if self._dot_owed and (wanted or time.monotonic() >= self._dot_recheck_at):
+            self._dot_recheck_at = time.monotonic() + DOT_RECHECK_PERIOD
+            if self._dot_pub.get_subscription_count() > 0:
+                self._dot_out.changed()
+
+    def _freeze_long_lived(self) -> None:
+        """Move the loaded graph and planner out of the garbage collector's sight: they live
+        as long as the run, and at 10 000 legs each full collection would walk millions of
+        objects again (tens of milliseconds in the middle of a report). A graph switch
+        collects the old run's first (the worker calls this again then)."""
+        if self._frozen_session is not None:
+            gc.unfreeze()
+            self._frozen_session = None
+            gc.collect()
+        gc.freeze()
+        self._frozen_session = self._session
 
     def _publish_events(self, outcomes: list[Outcome], source: str,
                         revision: Optional[int] = None) -> None:
@@ -398,7 +526,11 @@ class PlannerNode(Node):
                     if batch:
                         self._apply_batch(batch)
                     self._state_out.publish_if_due()
+                    self._offer_dot()
                     self._dot_out.publish_if_due()
+                    self._refresh_progress_if_due()
+                    if self._session is not self._frozen_session:
+                        self._freeze_long_lived()       # a new run: the graph switched
             except Exception as err:  # noqa: B902 - a bug must cost one batch, not the node
                 if not self.context.ok():
                     return      # shutting down: the publishers are gone
@@ -406,12 +538,15 @@ class PlannerNode(Node):
                                         f'{err}\n' + traceback.format_exc())
 
     def _next_batch(self) -> Optional[list[tuple[str, str, bytes]]]:
-        """Wait until reports are queued or a pending publication is due; take up to
-        MAX_BATCH reports (maybe none). None: the node is stopping."""
+        """Wait until reports are queued, a pending publication or plan summary is due, or
+        a picture owed may have found a subscriber; take up to MAX_BATCH reports (maybe
+        none). None: the node is stopping."""
         with self._queue_changed:
-            while not self._queue and not self._stopping:
-                due = [d for d in (self._state_out.due_in(), self._dot_out.due_in())
-                       if d is not None]
+            while not self._queue and not self._stopping and not self._dot_wanted:
+                due = [d for d in (self._state_out.due_in(), self._dot_out.due_in(),
+                                   self._progress_due_in()) if d is not None]
+                if self._dot_owed:
+                    due.append(self._dot_recheck_at - time.monotonic())
                 if due and min(due) <= 0:
                     break
                 self._queue_changed.wait(min(due) if due else None)
@@ -515,7 +650,9 @@ class PlannerNode(Node):
             if 'publish_period' in names:
                 self._state_out.period = names['publish_period'].value
             if 'dot_period' in names:
-                self._dot_out.period = names['dot_period'].value
+                self._dot_out.period = self._dot_period = names['dot_period'].value
+            if 'progress_period' in names:
+                self._progress_period = names['progress_period'].value
             if 'diagnostics_period' in names:
                 self.destroy_timer(self._diagnostics_timer)
                 self._diagnostics_timer = self.create_timer(
