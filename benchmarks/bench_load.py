@@ -69,6 +69,7 @@ from andor_planner.ros.interface import (DEFAULT_PLANNER, EVENTS, FEASIBLE,  # n
                                          GET_PLAN, LATCHED_QOS, planner_topic, REPORT_QOS,
                                          REPORT_TOPICS, RESET)
 from andor_planner.ros.planner_node import GIL_SWITCH_INTERVAL  # noqa: E402
+from bench_node import cpu_seconds  # noqa: E402 - beside this file
 
 PLANNER = DEFAULT_PLANNER
 TOPIC = {kind: topic for topic, kind in REPORT_TOPICS.items()}
@@ -284,6 +285,7 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
                 raise SystemExit('monitor: no ~/events publisher')
             time.sleep(0.05)
         log = os.path.join(folder, f'sent-{rate}.json')
+        cpu_before = cpu_seconds(planner.pid)
         publisher = subprocess.Popen(
             [sys.executable, os.path.abspath(__file__), '--publisher', '--graph', top,
              '--rate', str(rate), '--duration', str(args.duration), '--log', log,
@@ -306,6 +308,7 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
         sent = record['sent']
         monitor.wait(lambda: len(monitor.events) - record['resets'] >= len(sent), 10.0)
         monitor.wait(lambda: monitor.feasible[-1][1] >= record['final_revision'], 10.0)
+        node_cpu = cpu_seconds(planner.pid) - cpu_before
     finally:
         if publisher is not None and publisher.poll() is None:
             os.killpg(publisher.pid, signal.SIGKILL)
@@ -317,7 +320,8 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
         spinner.stop()
         monitor.destroy_node()
         rclpy.try_shutdown(context=context)
-    return measure(rate, record, monitor, plan_times, plan_failures)
+    return dict(measure(rate, record, monitor, plan_times, plan_failures),
+                node_cpu_ms_per_report=1000 * node_cpu / len(record['sent']))
 
 
 def measure(rate: int, record: dict, monitor: Monitor, plan_times: list[float],
@@ -390,6 +394,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--no-journal', dest='journal', action='store_false')
     parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
                         help='a parameter for the node, e.g. publish_period:=0.0')
+    parser.add_argument('--runs', type=int, default=1,
+                        help='run every rate this many times, one after the other')
     parser.add_argument('--json', action='store_true', help='print the results as JSON')
     parser.add_argument('--publisher', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--graph', help=argparse.SUPPRESS)
@@ -403,24 +409,30 @@ def main(argv: Optional[list[str]] = None) -> int:
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     if args.publisher:
         return run_publisher(args)
-    results = []
+    runs: list[list[dict]] = []
+    rates = [int(r) for r in args.rates.split(',')]
     with tempfile.TemporaryDirectory(prefix='andor_bench_load_') as folder:
-        for i, rate in enumerate(int(r) for r in args.rates.split(',')):
-            results.append(run_rate(args, rate, args.domain + i, folder))
-            if not args.json:
-                print_row(results[-1], header=i == 0, journal=args.journal)
+        for run in range(args.runs):
+            runs.append([])
+            for i, rate in enumerate(rates):
+                runs[-1].append(run_rate(args, rate, args.domain + i, folder))
+                if not args.json:
+                    print_row(runs[-1][-1], header=run == 0 and i == 0,
+                              journal=args.journal)
     if args.json:
-        print(json.dumps(results, indent=1))
+        print(json.dumps(runs if args.runs > 1 else runs[0], indent=1))
+    elif args.runs > 1 or len(rates) > 1:
+        print_summary(runs)
     return 0 if all(r['lost'] == 0 and r['in_order'] and r['final_state_ok']
-                    for r in results) else 1
+                    for run in runs for r in run) else 1
 
 
 def print_row(r: dict, header: bool, journal: bool) -> None:
     if header:
-        print(f'journal: {"on (fsync per accepted report)" if journal else "off"}')
+        print(f'journal: {"on (one fsync per batch of reports)" if journal else "off"}')
         print(f'{"target/s":>9} {"sent":>7} {"sent/s":>8} {"answered/s":>10} {"lost":>5} '
               f'{"ovld":>5} {"order":>5} {"final":>5} {"lat med":>8} {"p99":>7} {"max":>7} '
-              f'{"get_plan med/max (n)":>22}')
+              f'{"get_plan med/max (n)":>22} {"node CPU/report":>15}')
     lat = r['latency_ms'] or {'median': float('nan'), 'p99': float('nan'),
                               'max': float('nan')}
     plan = r['get_plan_ms']
@@ -429,7 +441,24 @@ def print_row(r: dict, header: bool, journal: bool) -> None:
     print(f'{r["rate"]:>9} {r["sent"]:>7} {r["sent_per_s"]:>8.0f} {r["answered_per_s"]:>10.0f} '
           f'{r["lost"]:>5} {r["overloaded"]:>5} {"ok" if r["in_order"] else "BAD":>5} '
           f'{"ok" if r["final_state_ok"] else "BAD":>5} {lat["median"]:>6.1f}ms '
-          f'{lat["p99"]:>5.1f}ms {lat["max"]:>5.1f}ms {plan_text:>22}', flush=True)
+          f'{lat["p99"]:>5.1f}ms {lat["max"]:>5.1f}ms {plan_text:>22} '
+          f'{r["node_cpu_ms_per_report"]:>13.3f}ms', flush=True)
+
+
+def print_summary(runs: list[list[dict]]) -> None:
+    """The figures the targets are about, over all runs: p99 at each rate, and the
+    capacity (the most sustained at a target the node could not keep up with; else the
+    most the node's CPU time per report allows)."""
+    for rate in [r['rate'] for r in runs[0]]:
+        at = [r for run in runs for r in run if r['rate'] == rate]
+        p99 = ', '.join(f'{r["latency_ms"]["p99"]:.1f}' for r in at if r['latency_ms'])
+        sustained = ', '.join(f'{r["sent_per_s"]:.0f}' for r in at)
+        print(f'{rate}/s target: sustained {sustained}; p99 {p99} ms')
+    best = max((r for run in runs for r in run), key=lambda r: r['sent_per_s'])
+    cpu = statistics.median(r['node_cpu_ms_per_report'] for run in runs for r in run)
+    print(f'capacity: {best["sent_per_s"]:.0f} reports/s sustained at the {best["rate"]}/s '
+          f'target; the node\'s CPU time per report ({cpu:.3f} ms, median) allows about '
+          f'{1000 / cpu:.0f}/s on one core')
 
 
 if __name__ == '__main__':

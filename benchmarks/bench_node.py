@@ -244,8 +244,7 @@ def run_case(case: str, args, client, env: dict, folder: str) -> dict:
 
     top = graph_file(case, folder)
     reports, solved = play(top, args.reports)
-    command = [os.path.join(sysconfig.get_path('scripts'), 'planner_node'), '--ros-args',
-               '-p', f'graph_file:={top}']
+    command = args.node.split() + ['--ros-args', '-p', f'graph_file:={top}']
     for parameter in args.param:
         command += ['-p', parameter]
     log = open(os.path.join(folder, f'node-{case}.log'), 'w+', encoding='utf-8')
@@ -432,6 +431,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--rate', type=float, default=5.0, help='reports per second')
     parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
                         help='a parameter for the node, e.g. publish_dot:=false')
+    parser.add_argument('--node', default=os.path.join(sysconfig.get_path('scripts'),
+                                                       'planner_node'),
+                        help='the node command (default: this venv\'s planner_node)')
     parser.add_argument('--phases', metavar='GRAPH', help='start-up piece by piece instead')
     parser.add_argument('--json', action='store_true', help='one JSON object per line')
     parser.add_argument('--echo', action='store_true', help=argparse.SUPPRESS)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import gc
+import os
 import sys
 import threading
 import time
@@ -157,6 +158,9 @@ class PlannerNode(Node):
         self._queue: collections.deque[tuple[str, str, bytes]] = collections.deque()
         self._queue_changed = threading.Condition()
         self._stopping = False
+        # A batch is being applied (by the worker, or by an executor callback that found
+        # the node idle): the next one waits for it, so reports keep their order.
+        self._applying = False
         self._create_endpoints()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -499,12 +503,25 @@ class PlannerNode(Node):
 
     def _on_report(self, kind: str, source: str, serialized: bytes) -> None:
         """Executor callback: hand the report to the worker; never waits for the worker
-        (not even when refusing: answering needs no session lock)."""
+        (not even when refusing: answering needs no session lock). A report that finds
+        the node idle, with no journal to write, is applied here at once: the hand-over to
+        the worker thread would be most of its latency."""
         with self._queue_changed:
-            if len(self._queue) < self._queue_limit:
+            inline = not self._queue and not self._applying \
+                and self._session.journal_file is None and not os.environ.get("NOINLINE")
+            if inline:
+                self._applying = True
+            elif len(self._queue) < self._queue_limit:
                 self._queue.append((kind, source, serialized))
                 self._queue_changed.notify()
                 return
+        if inline:
+            try:
+                with self._guarded(f'a report on {source}'), self._lock:
+                    self._apply_batch([(kind, source, serialized)])
+            finally:
+                self._done_applying()
+            return
         # Refused explicitly rather than dropped: the client learns it must send it again.
         outcome = Outcome.rejected(kind, message_excerpt(serialized), None, Rejection(
             RejectionCode.OVERLOADED, f'refused: the planner is overloaded '
@@ -536,22 +553,36 @@ class PlannerNode(Node):
                     return      # shutting down: the publishers are gone
                 self.get_logger().error(f'reports: internal error {type(err).__name__}: '
                                         f'{err}\n' + traceback.format_exc())
+            finally:
+                self._done_applying()
+
+    def _done_applying(self) -> None:
+        """The worker's turn (or an executor callback's) is over: reports queued meanwhile
+        go to the worker."""
+        with self._queue_changed:
+            self._applying = False
+            self._queue_changed.notify()
 
     def _next_batch(self) -> Optional[list[tuple[str, str, bytes]]]:
         """Wait until reports are queued, a pending publication or plan summary is due, or
         a picture owed may have found a subscriber; take up to MAX_BATCH reports (maybe
         none). None: the node is stopping."""
         with self._queue_changed:
-            while not self._queue and not self._stopping and not self._dot_wanted:
-                due = [d for d in (self._state_out.due_in(), self._dot_out.due_in(),
-                                   self._progress_due_in()) if d is not None]
-                if self._dot_owed:
-                    due.append(self._dot_recheck_at - time.monotonic())
-                if due and min(due) <= 0:
-                    break
+            while not self._stopping:
+                due: list[float] = []
+                if not self._applying:      # else the one applying notifies when done
+                    if self._queue or self._dot_wanted:
+                        break
+                    due = [d for d in (self._state_out.due_in(), self._dot_out.due_in(),
+                                       self._progress_due_in()) if d is not None]
+                    if self._dot_owed:
+                        due.append(self._dot_recheck_at - time.monotonic())
+                    if due and min(due) <= 0:
+                        break
                 self._queue_changed.wait(min(due) if due else None)
             if self._stopping:
                 return None
+            self._applying = True
             return [self._queue.popleft() for _ in range(min(len(self._queue), MAX_BATCH))]
 
     def _apply_batch(self, batch: list[tuple[str, str, bytes]]) -> None:
