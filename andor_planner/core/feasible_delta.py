@@ -20,18 +20,20 @@ from operator import itemgetter, sub
 from typing import Optional
 
 from .costs import cost_json
-from .documents import dumps, item_json, SCHEMA_FEASIBLE, status_fields
-from .items import Item, Number
+from .documents import dumps, SCHEMA_FEASIBLE, status_fields
+from .items import HYPERARC, Item, Number
 from .view import PlannerView
 
 SCHEMA_FEASIBLE_DELTA = 'andor_planner/feasible_delta/1'
 #: What a delta says of the run besides its items: the status fields of ~/feasible.
 STATUS_KEYS = ('graph', 'revision', 'solved', 'dead_end', 'dead_end_reason',
                'remaining_cost', 'progress', 'human_needed', 'blocked', 'agents')
-_COST_MARK = '"cost":null'
 #: Distinct cost texts kept (costs fall as a run goes on: the cache would grow).
 _COST_TEXTS_KEPT = 100000
 _first, _second = itemgetter(0), itemgetter(1)
+
+
+_string = json.JSONEncoder(ensure_ascii=False).encode
 
 
 def _number_text(value: Optional[Number]) -> str:
@@ -54,6 +56,7 @@ class FeasibleWriter:
         # run's lifetime): the JSON text before and after its cost, and the item.
         self._known: dict[int, tuple[str, str, Item]] = {}
         self._cost_texts: dict[Optional[Number], str] = {}
+        self._names: dict[str, str] = {}        # scope -> its JSON string
         # The last document written, and the one before it (the base of `delta`).
         self._costs: list[Optional[Number]] = []
         self._ids: list[int] = []
@@ -64,10 +67,26 @@ class FeasibleWriter:
         self._previous: tuple = (None, [], [], None, None)
 
     def _learn(self, item: Item) -> tuple[str, str, Item]:
-        text = dumps(item_json(self.planner, item, None))
-        head, _, tail = text.partition(_COST_MARK)
-        known = self._known[id(item)] = (',' + head + '"cost":', tail, item)
+        """The texts around an item's cost: `item_json`'s fields, in its order (a test
+        holds the two to the same text), with each name written once per run."""
+        planner, names = self.planner, self._names
+        scope = names.get(item.scope) or self._name(item.scope)
+        head = f',{{"kind":"{item.kind}","graph":{scope},"name":{_string(item.name)},"cost":'
+        if item.kind == HYPERARC:
+            graph = planner.graph
+            arc = graph.arcs[item.id]
+            nodes = graph.nodes
+            children = ','.join(_string(nodes[c].name) for c in arc.children)
+            tail = (f',"agent":{_string(planner.arc_agent[item.id])},'
+                    f'"parent":{_string(nodes[arc.parent].name)},"children":[{children}]}}')
+        else:
+            tail = '}'
+        known = self._known[id(item)] = (head, tail, item)
         return known
+
+    def _name(self, text: str) -> str:
+        written = self._names[text] = _string(text)
+        return written
 
     def _cost_text(self, cost: Optional[Number]) -> str:
         if len(self._cost_texts) > _COST_TEXTS_KEPT:

@@ -147,8 +147,10 @@ class PlannerNode(Node):
         self._rejections_second = 0
         self._rejections_in_second = 0
         self._queue_limit = report_queue_limit
+        started = time.monotonic()
         try:
             self._agents, self._loaded = self._configure()
+            loaded = time.monotonic()
             self._session = self._open_session(self._loaded)
         except BaseException:
             self.destroy_node()
@@ -161,6 +163,7 @@ class PlannerNode(Node):
         # A batch is being applied (by the worker, or by an executor callback that found
         # the node idle): the next one waits for it, so reports keep their order.
         self._applying = False
+        opened = time.monotonic()
         self._create_endpoints()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -168,6 +171,7 @@ class PlannerNode(Node):
         self._publish_state(force=True)
         self._tell_journal_error()
         self._freeze_long_lived()
+        self._log_ready(started, loaded, opened)
         self._worker = threading.Thread(target=self._work, name='andor_planner reports',
                                         daemon=True)
         self._worker.start()
@@ -276,6 +280,17 @@ class PlannerNode(Node):
             f'dead end: {planner.dead_end_reason()}' if planner.dead_end
             else f'remaining cost {planner.remaining_cost}')
         log.info(f'offered first: {offered}; {state}')
+
+    def _log_ready(self, started: float, loaded: float, opened: float) -> None:
+        """Where start-up went: on a big graph it takes seconds, and they are the
+        loader's, the planner's or the node's."""
+        now = time.monotonic()
+        age = process_age()
+        self.get_logger().info(
+            f'ready: first state published {now - started:.2f} s after the node was created '
+            f'(graph loaded in {loaded - started:.2f} s, planner state {opened - loaded:.2f} '
+            f's, endpoints and first publication {now - opened:.2f} s)'
+            + ('' if age is None else f', {age:.2f} s after the process started'))
 
     # ------------------------------------------------------------------------------------
     # state out
@@ -508,7 +523,7 @@ class PlannerNode(Node):
         the worker thread would be most of its latency."""
         with self._queue_changed:
             inline = not self._queue and not self._applying \
-                and self._session.journal_file is None and not os.environ.get("NOINLINE")
+                and self._session.journal_file is None
             if inline:
                 self._applying = True
             elif len(self._queue) < self._queue_limit:
@@ -721,6 +736,16 @@ class PlannerNode(Node):
             with self._lock:
                 session.close()
         super().destroy_node()
+
+
+def process_age() -> Optional[float]:
+    """Seconds since this process started (Linux; None elsewhere)."""
+    try:
+        with open('/proc/self/stat', encoding='ascii') as stream:
+            started = int(stream.read().rsplit(')', 1)[1].split()[19])
+        return time.clock_gettime(time.CLOCK_BOOTTIME) - started / os.sysconf('SC_CLK_TCK')
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
 
 
 def main(args: Optional[list[str]] = None) -> int:
