@@ -56,6 +56,10 @@ TIMEOUT = 120.0
 FLOOR_REQUEST = '/andor_bench_floor/request'
 FLOOR_REPLY = '/andor_bench_floor/reply'
 _REVISION = re.compile(rb'"revision":(\d+)')
+#: The node's own account of its start-up (planner_node logs it once ready).
+_READY = re.compile(r'ready: first state published ([\d.]+) s after the node was created '
+                    r'\(graph loaded in ([\d.]+) s, planner state ([\d.]+) s, endpoints and '
+                    r'first publication ([\d.]+) s\)(?:, ([\d.]+) s after the process started)?')
 
 
 def rss_mib(pid: int) -> float:
@@ -260,6 +264,8 @@ def run_case(case: str, args, client, env: dict, folder: str) -> dict:
         revision = first[1]
         wait_idle(node.pid)
         rss_idle = rss_mib(node.pid)
+        log.seek(0)
+        ready = _READY.search(log.read())
         deadline = time.monotonic() + TIMEOUT
         while any(p.get_subscription_count() == 0 for p in client.reports.values()):
             if time.monotonic() > deadline:
@@ -319,6 +325,12 @@ def run_case(case: str, args, client, env: dict, folder: str) -> dict:
                       'p99': 1000 * percentile(delta_latencies, 0.99)}
                      if delta_latencies else None),
         'startup_s': startup, 'rss_idle_mib': rss_idle, 'rss_after_mib': rss_after,
+        # As the node says (None: a node that does not say): process start to first state,
+        # and of that, the graph loader's, the planner's and the node's own part.
+        'node_startup_s': ({'process': float(ready.group(5)) if ready.group(5) else None,
+                            'node': float(ready.group(1)), 'load': float(ready.group(2)),
+                            'planner': float(ready.group(3)),
+                            'publication': float(ready.group(4))} if ready else None),
     }
 
 
@@ -362,14 +374,22 @@ def print_row(r: dict, header: bool) -> None:
     if header:
         print(f'{"graph":<16} {"~/feasible":>10} {"median":>8} {"p99":>8} {"floor":>8} '
               f'{"f. p99":>8} {"ratio":>6} {"delta":>8} {"start":>7} {"idle RSS":>9} '
-              f'{"after":>7}')
+              f'{"after":>7}  start as the node says (process; load, planner, node)')
     delta = r['delta_ms']
     delta_text = f'{delta["median"]:.2f}ms' if delta else '-'
     print(f'{r["graph"]:<16} {r["feasible_bytes"]:>9}B {r["latency_ms"]["median"]:>6.2f}ms '
           f'{r["latency_ms"]["p99"]:>6.2f}ms {r["floor_ms"]["median"]:>6.2f}ms '
           f'{r["floor_ms"]["p99"]:>6.2f}ms {r["ratio"]:>6.2f} {delta_text:>8} '
-          f'{r["startup_s"]:>6.2f}s {r["rss_idle_mib"]:>6.0f}MiB {r["rss_after_mib"]:>4.0f}MiB',
-          flush=True)
+          f'{r["startup_s"]:>6.2f}s {r["rss_idle_mib"]:>6.0f}MiB {r["rss_after_mib"]:>4.0f}MiB  '
+          + _node_startup_text(r['node_startup_s']), flush=True)
+
+
+def _node_startup_text(said: Optional[dict]) -> str:
+    if said is None:
+        return '-'
+    process = '?' if said['process'] is None else f'{said["process"]:.2f}'
+    return (f'{process} s ({said["load"]:.2f} + {said["planner"]:.2f} + '
+            f'{said["publication"]:.2f} s)')
 
 
 # --------------------------------------------------------------------------------------
