@@ -416,7 +416,8 @@ def run_phases(case: str) -> list[dict]:
     rclpy.init(context=context)
     bare = Node('andor_bench_bare', context=context)
     phase('rclpy init + bare node')
-    from andor_planner.core.documents import dumps, feasible_document
+    from andor_planner.core.documents import dumps, feasible_document, plan_summary
+    from andor_planner.core.feasible_delta import FeasibleWriter
     from andor_planner.core.dot import to_dot
     from andor_planner.core.session import Session
     from andor_planner.ros.parameters import load_task_graph
@@ -432,10 +433,16 @@ def run_phases(case: str) -> list[dict]:
     phase('feasible()')
     session.planner.plan()
     phase('plan()')
+    writer = FeasibleWriter(session.planner)
+    summary = plan_summary(session.planner, session.planner.plan())
+    text = writer.text(summary)
+    phase(f'first ~/feasible text ({len(text)} B)')
+    writer.text(summary)
+    phase('~/feasible text again (items cached)')
     text = dumps(feasible_document(session.planner))
-    phase(f'~/feasible document + JSON ({len(text)} B)')
+    phase('(the same with feasible_document + dumps)')
     dot = to_dot(session.planner)
-    phase(f'DOT ({len(dot)} B)')
+    phase(f'(DOT, built only for a subscriber: {len(dot)} B)')
     del dot, text
     bare.destroy_node()
     rclpy.try_shutdown(context=context)

@@ -522,8 +522,9 @@ class PlannerNode(Node):
         the node idle, with no journal to write, is applied here at once: the hand-over to
         the worker thread would be most of its latency."""
         with self._queue_changed:
+            # Not even then does it wait: the session may be busy in another thread.
             inline = not self._queue and not self._applying \
-                and self._session.journal_file is None
+                and self._session.journal_file is None and self._lock.acquire(blocking=False)
             if inline:
                 self._applying = True
             elif len(self._queue) < self._queue_limit:
@@ -532,9 +533,10 @@ class PlannerNode(Node):
                 return
         if inline:
             try:
-                with self._guarded(f'a report on {source}'), self._lock:
+                with self._guarded(f'a report on {source}'):
                     self._apply_batch([(kind, source, serialized)])
             finally:
+                self._lock.release()
                 self._done_applying()
             return
         # Refused explicitly rather than dropped: the client learns it must send it again.

@@ -89,17 +89,19 @@ def play(probe, expected: Session, steps: int, follower: Follower) -> None:
 
 
 def assert_deltas_rebuild_documents(follower: Follower) -> None:
-    """From the first document, each delta in turn gives the document the node sent with
-    it: the same revision, the same content."""
+    """From the first document, the deltas in turn give every document the node sent
+    since (a latched subscription of depth 1 may have skipped some of those: each one
+    received is among the documents rebuilt), and the last."""
     with follower.changed:
         documents, deltas = list(follower.documents), list(follower.deltas)
     doc = documents[0]
-    sent = {}
-    for d in documents:
-        sent.setdefault(d['revision'], []).append(d)
+    rebuilt = []
     for delta in deltas:
         doc = apply_delta(doc, delta)
-        assert doc in sent[delta['revision']], f'delta to revision {delta["revision"]}'
+        rebuilt.append(doc)
+    assert rebuilt[-1] == documents[-1]
+    for received in documents[1:]:
+        assert received in rebuilt, f'document of revision {received["revision"]}'
 
 
 def test_deltas_rebuild_every_feasible_document_through_dds(ros):
@@ -170,7 +172,8 @@ def test_on_a_big_graph_progress_catches_up_without_another_report(ros, tmp_path
     at_start = {key: watcher.documents[-1][key] for key in ('progress', 'human_needed')}
     play(probe, expected, 1, watcher)
     revision = probe.events[-1]['revision']
-    first = next(d for d in watcher.documents if d['revision'] == revision)
+    # The deltas hold every publication (~/feasible, depth 1, may keep only the later one).
+    first = next(d for d in watcher.deltas if d['revision'] == revision)
     assert {key: first[key] for key in at_start} == at_start, 'the plan was waited for'
     want = as_json(feasible_document(expected.planner))
     assert first['progress'] != want['progress']
