@@ -69,7 +69,7 @@ from andor_planner.ros.interface import (DEFAULT_PLANNER, EVENTS, FEASIBLE,  # n
                                          GET_PLAN, LATCHED_QOS, planner_topic, REPORT_QOS,
                                          REPORT_TOPICS, RESET)
 from andor_planner.ros.planner_node import GIL_SWITCH_INTERVAL  # noqa: E402
-from bench_node import cpu_seconds  # noqa: E402 - beside this file
+from bench_node import cpu_seconds, free_domain  # noqa: E402 - beside this file
 
 PLANNER = DEFAULT_PLANNER
 TOPIC = {kind: topic for topic, kind in REPORT_TOPICS.items()}
@@ -250,6 +250,23 @@ class Monitor(Node):
             return self.changed.wait_for(condition, timeout)
 
 
+def fsync_times(folder: str, count: int = 300) -> dict:
+    """What the journal's disk takes now for the node's kind of write: append a line,
+    fsync (median and p99, ms). A journaled report is answered after one: on a disk
+    shared with other work this is most of the p99."""
+    path = os.path.join(folder, 'fsync-probe')
+    times = []
+    with open(path, 'ab') as stream:
+        for _ in range(count):
+            stream.write(b'{"op":"report","kind":"node","graph":"T","name":"x"}\n')
+            stream.flush()
+            before = time.perf_counter()
+            os.fsync(stream.fileno())
+            times.append(time.perf_counter() - before)
+    os.unlink(path)
+    return {'median': 1000 * statistics.median(times), 'p99': 1000 * percentile(times, 0.99)}
+
+
 def percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
@@ -261,8 +278,8 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
                **ROS_ENV)
     top = write_table(os.path.join(folder, 'graph'), args.legs, hierarchical=True)
     journal = os.path.join(folder, f'journal-{rate}.jsonl')
-    node_command = [os.path.join(sysconfig.get_path('scripts'), 'planner_node'),
-                    '--ros-args', '-p', f'graph_file:={top}', '-p', 'auto_solve_parents:=true']
+    node_command = args.node.split() + ['--ros-args', '-p', f'graph_file:={top}',
+                                        '-p', 'auto_solve_parents:=true']
     if args.journal:
         node_command += ['-p', f'journal_file:={journal}']
     for parameter in args.param:
@@ -321,7 +338,8 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
         monitor.destroy_node()
         rclpy.try_shutdown(context=context)
     return dict(measure(rate, record, monitor, plan_times, plan_failures),
-                node_cpu_ms_per_report=1000 * node_cpu / len(record['sent']))
+                node_cpu_ms_per_report=1000 * node_cpu / len(record['sent']),
+                fsync_ms=fsync_times(folder) if args.journal else None)
 
 
 def measure(rate: int, record: dict, monitor: Monitor, plan_times: list[float],
@@ -394,6 +412,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--no-journal', dest='journal', action='store_false')
     parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
                         help='a parameter for the node, e.g. publish_period:=0.0')
+    parser.add_argument('--node', default=os.path.join(sysconfig.get_path('scripts'),
+                                                       'planner_node'),
+                        help='the node command (default: this venv\'s planner_node)')
     parser.add_argument('--runs', type=int, default=1,
                         help='run every rate this many times, one after the other')
     parser.add_argument('--json', action='store_true', help='print the results as JSON')
@@ -401,8 +422,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--graph', help=argparse.SUPPRESS)
     parser.add_argument('--rate', type=float, help=argparse.SUPPRESS)
     parser.add_argument('--log', help=argparse.SUPPRESS)
-    parser.add_argument('--domain', type=int, default=180 + os.getpid() % 50,
-                        help=argparse.SUPPRESS)
+    parser.add_argument('--domain', type=int, default=None,
+                        help='the ROS domain (default: for each rate, one no other process '
+                        'uses)')
     args = parser.parse_args(argv)
     # As in the node: the receiving thread must not wait 5 ms for the sending one, or the
     # latency measured would be this script's own.
@@ -415,7 +437,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         for run in range(args.runs):
             runs.append([])
             for i, rate in enumerate(rates):
-                runs[-1].append(run_rate(args, rate, args.domain + i, folder))
+                domain = free_domain() if args.domain is None else args.domain + i
+                runs[-1].append(run_rate(args, rate, domain, folder))
                 if not args.json:
                     print_row(runs[-1][-1], header=run == 0 and i == 0,
                               journal=args.journal)
@@ -432,17 +455,19 @@ def print_row(r: dict, header: bool, journal: bool) -> None:
         print(f'journal: {"on (one fsync per batch of reports)" if journal else "off"}')
         print(f'{"target/s":>9} {"sent":>7} {"sent/s":>8} {"answered/s":>10} {"lost":>5} '
               f'{"ovld":>5} {"order":>5} {"final":>5} {"lat med":>8} {"p99":>7} {"max":>7} '
-              f'{"get_plan med/max (n)":>22} {"node CPU/report":>15}')
+              f'{"get_plan med/max (n)":>22} {"node CPU/report":>15} {"fsync med/p99":>14}')
     lat = r['latency_ms'] or {'median': float('nan'), 'p99': float('nan'),
                               'max': float('nan')}
     plan = r['get_plan_ms']
     plan_text = (f'{plan["median"]:.1f}/{plan["max"]:.1f} ms ({plan["calls"]})'
                  if plan else '-')
+    fsync = (f'{r["fsync_ms"]["median"]:.2f}/{r["fsync_ms"]["p99"]:.1f}ms' if r['fsync_ms']
+             else '-')
     print(f'{r["rate"]:>9} {r["sent"]:>7} {r["sent_per_s"]:>8.0f} {r["answered_per_s"]:>10.0f} '
           f'{r["lost"]:>5} {r["overloaded"]:>5} {"ok" if r["in_order"] else "BAD":>5} '
           f'{"ok" if r["final_state_ok"] else "BAD":>5} {lat["median"]:>6.1f}ms '
           f'{lat["p99"]:>5.1f}ms {lat["max"]:>5.1f}ms {plan_text:>22} '
-          f'{r["node_cpu_ms_per_report"]:>13.3f}ms', flush=True)
+          f'{r["node_cpu_ms_per_report"]:>13.3f}ms {fsync:>14}', flush=True)
 
 
 def print_summary(runs: list[list[dict]]) -> None:

@@ -90,6 +90,40 @@ def wait_idle(pid: int, limit: float = 20.0) -> None:
         before = now
 
 
+def free_domain(first: int = 150, last: int = 232, listen: float = 1.0) -> int:
+    """A ROS domain on which no process of this machine shows itself within `listen`
+    seconds: two benchmarks (or a benchmark and a test) on one domain hear each other's
+    planner, which reads as lost or reordered reports."""
+    import random
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    candidates = list(range(first, last + 1))
+    random.shuffle(candidates)
+    for domain in candidates[:20]:
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        try:
+            node = rclpy.create_node(f'andor_bench_look_{os.getpid()}', context=context)
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            deadline = time.monotonic() + listen
+            others = []
+            while time.monotonic() < deadline and not others:
+                executor.spin_once(timeout_sec=0.1)
+                others = [n for n, _ in node.get_node_names_and_namespaces()
+                          if n != node.get_name()]
+            executor.shutdown()
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=context)
+        if not others:
+            return domain
+    raise SystemExit(f'no free ROS domain between {first} and {last}')
+
+
 def percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
@@ -464,13 +498,15 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--phases', metavar='GRAPH', help='start-up piece by piece instead')
     parser.add_argument('--json', action='store_true', help='one JSON object per line')
     parser.add_argument('--echo', action='store_true', help=argparse.SUPPRESS)
-    parser.add_argument('--domain', type=int, default=201 + os.getpid() % 30,
-                        help=argparse.SUPPRESS)
+    parser.add_argument('--domain', type=int, default=None,
+                        help='the ROS domain (default: one no other process uses)')
     args = parser.parse_args(argv)
     # As in the node: a hand-over between this process's threads must not wait 5 ms.
     sys.setswitchinterval(0.001)
     if args.echo:
         return run_echo(args)
+    if args.domain is None and not args.phases:
+        args.domain = free_domain()
     if args.phases:
         phases = run_phases(args.phases)
         for p in phases:
