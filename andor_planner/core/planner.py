@@ -74,6 +74,14 @@ class Planner(PlannerView):
         self._revision = first_revision - 1
         self.reset()
 
+    def start_at_revision(self, revision: int) -> None:
+        """Number the initial state `revision`: a planner built ahead of a graph switch
+        (while the one it replaces went on counting) counts on from that one's."""
+        if self.history:
+            raise ValueError('only a planner that has accepted nothing can be renumbered')
+        self._revision = revision
+        self._plan_cache = (-1, [])
+
     def reset(self) -> None:
         """Back to the initial state: leaves of the top graph feasible, nothing solved."""
         self._state.reset()

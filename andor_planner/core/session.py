@@ -227,12 +227,21 @@ class Session:
         if refusal is not None:
             return Outcome.rejected(action, name, None, refusal)
         planner = planner or self.planner_for(graph)
+        self._bring_up_to_date(planner)
         if not self._record(GraphEntry(GraphRef.of(graph))):
             return Outcome.rejected(action, name, None, self._refusal())
         self.graph, self.planner, self.replayed = graph, planner, 0
         self._new_segment()
         return Outcome(True, action, name, graph.top.scope,
                        f'switched to graph {graph.top.scope} ({graph.path}), from its start')
+
+    def _bring_up_to_date(self, planner: Planner) -> None:
+        """A planner built beforehand, while this session went on answering: the agents
+        away now are away on it too, and its revisions go on from this session's."""
+        now, then = self.planner.unavailable_agents, planner.unavailable_agents
+        for agent in sorted(set(now) ^ set(then)):
+            planner.set_availability(agent, agent not in now, now.get(agent, ''))
+        planner.start_at_revision(self.planner.revision + 1)
 
     @property
     def closed(self) -> bool:

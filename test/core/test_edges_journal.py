@@ -253,6 +253,30 @@ def test_a_graph_switch_is_in_the_journal_and_a_restart_resumes_on_it(tmp_path):
     other.close()
 
 
+def test_a_planner_built_ahead_of_a_switch_catches_up_with_the_session(tmp_path):
+    """The node builds the switched-to planner on a thread of its own while the session
+    goes on answering: reports and an agent leaving in the meantime must not make the
+    revision go back, nor bring the agent back."""
+    one, two = (load_graph(write_table(tmp_path / name, legs))
+                for name, legs in (('one', 1), ('two', 2)))
+    journal = tmp_path / 'run.journal'
+    session = Session(one, journal_file=str(journal))
+    planner = session.planner_for(two)
+    report_all(session, START[:2])
+    assert session.set_availability('human', False, 'on a break').accepted
+    revision = session.planner.revision
+    assert session.switch_graph(two, planner).accepted
+    assert session.planner.revision == revision + 1
+    assert session.planner.unavailable_agents == {'human': 'on a break'}
+    report_all(session, START[:1])
+    expected = snapshot(session.planner), session.planner.revision
+    session.close()
+    again = Session(load_graph(write_table(tmp_path / 'one', 1)), journal_file=str(journal))
+    assert (snapshot(again.planner), again.planner.revision) == expected
+    assert again.planner.unavailable_agents == {'human': 'on a break'}
+    again.close()
+
+
 def test_a_switch_whose_segment_did_not_start_is_still_followed(tmp_path, monkeypatch):
     """The switch entry is on disk; the new segment is not (no links here): a restart
     replays the reports after the switch on the graph switched to."""
