@@ -184,7 +184,8 @@ class _Loader:
                 f'lower-level graph {name} of hyper-arc {quoted(arc.name)} is outside the '
                 f'top graph\'s folder {self.display(self.top_dir)}; lower graphs are read '
                 'only from that folder and its subfolders, so it was not read. Move it '
-                'there, or allow lower graphs outside (andor --allow-lower-outside)'))
+                'there, or allow lower graphs outside (andor --allow-lower-outside; the '
+                'planner node\'s parameter allow_lower_outside:=true)'))
             return None
         outside = len(allowed) < len(tried)
         self.problems.append(Problem(

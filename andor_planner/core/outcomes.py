@@ -43,6 +43,8 @@ class RejectionCode(enum.StrEnum):
     JOURNAL_ERROR = 'journal_error'
     #: The node's report queue is full; nothing was applied, send it again later.
     OVERLOADED = 'overloaded'
+    #: A run-time graph switch whose graph does not load (the node stays on its graph).
+    GRAPH_ERROR = 'graph_error'
     #: The session has ended (its graph was switched or the node is stopping).
     SESSION_CLOSED = 'session_closed'
     #: A bug in the planner; the node log has the traceback.

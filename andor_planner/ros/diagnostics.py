@@ -27,9 +27,10 @@ class ReportCounts:
 
 
 def planner_status(node_name: str, session: Session, graph_file: str, counts: ReportCounts,
-                   queued: int) -> DiagnosticStatus:
+                   queued: int, graph_loading: str = '') -> DiagnosticStatus:
     """OK while running or solved, WARN at a dead end, ERROR when the journal cannot be
-    written; the values say the rest (see docs/ros_interface.md)."""
+    written; the values say the rest (see docs/ros_interface.md). `graph_loading`: the
+    file of a run-time graph switch being loaded ('' when none)."""
     planner = session.planner
     if session.journal_error:
         level = DiagnosticStatus.ERROR
@@ -51,6 +52,7 @@ def planner_status(node_name: str, session: Session, graph_file: str, counts: Re
     values = {
         'graph_loaded': 'true',
         'graph_file': graph_file,
+        'graph_loading': graph_loading,
         'graph': planner.graph.top.scope,
         'revision': planner.revision,
         'solved': planner.solved,

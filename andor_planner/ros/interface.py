@@ -45,6 +45,15 @@ REPORT_QUEUE_DEPTH = 10000
 #: counting its answers through a burst would miss some.
 EVENTS_QUEUE_DEPTH = REPORT_QUEUE_DEPTH
 
+#: Answers the node may have sent that some subscriber has not acknowledged: before it
+#: sends more, it waits for them (see answers.py). Half the events' depth, so the writer
+#: never has to drop an answer a subscriber has not got.
+ANSWER_WINDOW = EVENTS_QUEUE_DEPTH // 2
+#: Seconds the node waits for a subscriber of ~/events that acknowledges nothing before
+#: it goes on without it (longer than Fast DDS's 3 s heartbeat period, after which a
+#: subscriber that had no room asks for what it missed).
+ANSWER_PATIENCE = 10.0
+
 #: Reliable, keep-last 1, transient_local: a subscriber that joins late gets the last state.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -53,6 +62,12 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPORT_QUEUE_DEPTH,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+#: The node's own report subscriptions: keep-all, so that reports the node has not taken
+#: yet are never dropped on its side (a keep-last reader drops its oldest when full;
+#: a keep-all one stops acknowledging, and the reporter's writer holds them).
+REPORT_SUBSCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                     reliability=ReliabilityPolicy.RELIABLE,
+                                     durability=DurabilityPolicy.VOLATILE)
 #: Events: reliable, volatile (an answer is for who was listening when it was given).
 EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
                         reliability=ReliabilityPolicy.RELIABLE,

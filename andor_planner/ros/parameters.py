@@ -39,18 +39,24 @@ class LoadedGraph:
     origin: str
 
 
-def load_task_graph(graph_file: str) -> LoadedGraph:
-    """Load ``graph_file`` ('' = the shipped example) or raise PlannerConfigError listing
-    every problem as ``file:line:column: error: message``."""
+def graph_path(graph_file: str) -> tuple[str, str]:
+    """The file a ``graph_file`` value names ('' = the shipped example) and how it was
+    found; raise PlannerConfigError when the shipped files cannot be found."""
     if graph_file:
-        path, origin = os.path.expanduser(graph_file), 'graph_file parameter'
-    else:
-        try:
-            share = find_share_directory()
-        except ShareNotFoundError as err:
-            raise PlannerConfigError([str(err)]) from None
-        path, origin = share.default_graph, f'the shipped default, found via {share.found_by}'
-    graph, problems = check_graph(path)
+        return os.path.expanduser(graph_file), 'graph_file parameter'
+    try:
+        share = find_share_directory()
+    except ShareNotFoundError as err:
+        raise PlannerConfigError([str(err)]) from None
+    return share.default_graph, f'the shipped default, found via {share.found_by}'
+
+
+def load_task_graph(graph_file: str, allow_outside: bool = False) -> LoadedGraph:
+    """Load ``graph_file`` ('' = the shipped example) or raise PlannerConfigError listing
+    every problem as ``file:line:column: error: message``. Lower graphs outside the top
+    graph's folder are refused unless `allow_outside`."""
+    path, origin = graph_path(graph_file)
+    graph, problems = check_graph(path, allow_outside=allow_outside)
     if graph is None:
         errors = [str(p) for p in problems if p.is_error]
         raise PlannerConfigError(errors or [f'{path}: error: the graph could not be loaded'])
@@ -94,6 +100,10 @@ PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
         'run time loads and checks the new graph first, then starts over on it (revisions go '
         'on increasing; ~/events says graph_switched); a graph with errors is refused with '
         'the problems and the old graph stays.')),
+    'allow_lower_outside': (False, _descriptor(
+        'Read lower graphs from outside the top graph\'s folder tree too (a graph file '
+        'naming ../x or /abs/x). False: such a graph is refused unread, so a graph file '
+        'cannot get other files read and quoted in errors.', read_only=True)),
     'agents_file': ('', _descriptor(
         'YAML file assigning hyper-arcs to agents (keys agents, default, human, human_suffix, '
         'assign). Empty: the human_suffix convention.', read_only=True)),

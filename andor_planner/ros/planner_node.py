@@ -30,19 +30,24 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from ..core.agents import AgentConfig
+from ..core.graph import load_graph, TaskGraph
 from ..core.documents import (assignments_document, dumps, event_document, feasible_document,
                               plan_document, scoped_name)
 from ..core.dot import to_dot
+from ..core.journal import JournalLocked
 from ..core.outcomes import Outcome, Rejection, RejectionCode
-from ..core.planner import LOWER_LEAVES_MODES
+from ..core.planner import LOWER_LEAVES_MODES, Planner
 from ..core.problems import ReportFormatError
 from ..core.session import Session
+from .answers import AnswerChannel
 from .coalescer import Coalescer
 from .diagnostics import planner_status, ReportCounts
-from .interface import (ASSIGNMENTS, DIAGNOSTICS, DIAGNOSTICS_QOS, EVENTS, EVENTS_QOS,
-                        FEASIBLE, GET_PLAN, GRAPH_DOT, LATCHED_QOS, next_action_topic,
-                        NODE_NAME, private, REPORT_QOS, REPORT_QUEUE_DEPTH, REPORT_TOPICS,
-                        RESET, UNDO)
+from .graph_switch import GraphSwitch, SwitchRequest
+from .interface import (ANSWER_PATIENCE, ANSWER_WINDOW, ASSIGNMENTS, DIAGNOSTICS,
+                        DIAGNOSTICS_QOS, EVENTS, EVENTS_QOS, FEASIBLE, GET_PLAN, GRAPH_DOT,
+                        LATCHED_QOS, next_action_topic, NODE_NAME, private,
+                        REPORT_QUEUE_DEPTH, REPORT_SUBSCRIPTION_QOS, REPORT_TOPICS, RESET,
+                        UNDO)
 from .parameters import (load_agent_config, load_task_graph, LoadedGraph, PARAMETERS,
                          PlannerConfigError)
 from .process import (EXIT_USAGE, ignore_late_interrupts, init_ros, RosArgumentsError,
@@ -62,8 +67,9 @@ MAX_BATCH = 100
 #: The `source` of the events the node sends of its own accord.
 JOURNAL_SOURCE = 'journal'
 GRAPH_SWITCH_SOURCE = 'graph_file'
-#: The `action` of the event that says the graph was switched.
+#: The `action` of the events that say the graph was switched, or that a switch failed.
 GRAPH_SWITCHED = 'graph_switched'
+GRAPH_REFUSED = 'graph_refused'
 #: Report actions (the others are undo, reset and the node's own events).
 _REPORT_ACTIONS = frozenset(REPORT_TOPICS.values())
 
@@ -118,17 +124,21 @@ class PlannerNode(Node):
         self._rejections_second = 0
         self._rejections_in_second = 0
         self._queue_limit = report_queue_limit
+        self._stopping = False
         try:
-            self._agents, self._loaded = self._configure()
-            self._session = self._open_session(self._loaded)
+            self._agents, loaded = self._configure()
+            self._session = self._open_session(loaded)
+            self._loaded = self._graph_in_use(loaded)
         except BaseException:
             self.destroy_node()
             raise
-        self._staged: Optional[tuple[str, LoadedGraph]] = None
+        self._switch = GraphSwitch(self._session.planner_for, self._apply_switch,
+                                   self._refuse_switch,
+                                   allow_outside=self._param('allow_lower_outside'),
+                                   log=self.get_logger().error)
         # Reports wait here, in arrival order, for the worker thread.
         self._queue: collections.deque[tuple[str, str, bytes]] = collections.deque()
         self._queue_changed = threading.Condition()
-        self._stopping = False
         self._create_endpoints()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -163,7 +173,8 @@ class PlannerNode(Node):
         except PlannerConfigError as err:
             problems += err.lines
         try:
-            loaded = load_task_graph(self._param('graph_file'))
+            loaded = load_task_graph(self._param('graph_file'),
+                                     self._param('allow_lower_outside'))
         except PlannerConfigError as err:
             problems += err.lines
         if problems:
@@ -173,17 +184,19 @@ class PlannerNode(Node):
     def _param(self, name: str):
         return self.get_parameter(name).value
 
-    def _open_session(self, loaded: LoadedGraph, first_revision: int = 1) -> Session:
-        for warning in loaded.graph.warnings:
-            self.get_logger().warning(str(warning))
-        for key in self._agents.unknown_assignments(loaded.graph):
-            self.get_logger().warning(f'agents: "{key}" assigns no hyper-arc of this graph')
+    def _open_session(self, loaded: LoadedGraph) -> Session:
+        """The session, resumed from the journal (on the graph its run had switched to,
+        if it had). Raises JournalLocked when another planner holds the journal."""
+        allow_outside = self._param('allow_lower_outside')
         session = Session(loaded.graph, self._agents,
                           auto_solve_parents=self._param('auto_solve_parents'),
                           lower_leaves=self._param('lower_leaves'),
                           failures_to_block=self._param('failures_to_block'),
                           journal_file=self._param('journal_file') or None,
-                          log=self.get_logger().warning, first_revision=first_revision)
+                          log=self.get_logger().warning,
+                          graph_loader=lambda path: load_graph(
+                              path, allow_outside=allow_outside))
+        self._log_graph_warnings(session.graph)
         if session.replayed:
             self.get_logger().info(f'resumed from the journal: {session.replayed} entries '
                                    'replayed')
@@ -192,6 +205,25 @@ class PlannerNode(Node):
         self._was_solved = session.planner.solved
         self._was_dead_end = session.planner.dead_end
         return session
+
+    def _graph_in_use(self, loaded: LoadedGraph) -> LoadedGraph:
+        """The graph the session is on: the command line's, or the one the journal's run
+        had switched to at run time; then graph_file names that one, so the parameter
+        always says which graph the node is on."""
+        graph = self._session.graph
+        if graph is loaded.graph:
+            return loaded
+        self.set_parameters([Parameter('graph_file', value=graph.path)])
+        self.get_logger().warning(
+            f'graph_file is now {graph.path}, the graph the journal\'s run had switched '
+            f'to, not {loaded.path} from the command line')
+        return LoadedGraph(graph, graph.path, 'the journal (the run had switched to it)')
+
+    def _log_graph_warnings(self, graph: TaskGraph) -> None:
+        for warning in graph.warnings:
+            self.get_logger().warning(str(warning))
+        for key in self._agents.unknown_assignments(graph):
+            self.get_logger().warning(f'agents: "{key}" assigns no hyper-arc of this graph')
 
     def _latched_publisher(self, topic: str) -> Publisher:
         return self.create_publisher(String, private(topic), LATCHED_QOS)
@@ -203,7 +235,10 @@ class PlannerNode(Node):
         self._next_action_pubs = {agent: self._latched_publisher(next_action_topic(agent))
                                   for agent in self._agents.agents}
         self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
-        self._events_pub = self.create_publisher(String, private(EVENTS), EVENTS_QOS)
+        self._answers = AnswerChannel(
+            self.create_publisher(String, private(EVENTS), EVENTS_QOS), ANSWER_WINDOW,
+            ANSWER_PATIENCE, lambda: self._stopping or not self.context.ok(),
+            self.get_logger().warning)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, private(DIAGNOSTICS),
                                                       DIAGNOSTICS_QOS)
         self._state_out = Coalescer(self._param('publish_period'), self._publish_latched)
@@ -214,12 +249,15 @@ class PlannerNode(Node):
             self.create_subscription(
                 String, private(topic),
                 lambda raw, kind=kind, topic=topic: self._on_report(kind, topic, raw),
-                REPORT_QOS, raw=True)
+                REPORT_SUBSCRIPTION_QOS, raw=True)
         self.create_service(Trigger, private(GET_PLAN), self._on_get_plan)
         self.create_service(Trigger, private(UNDO), self._on_undo)
         self.create_service(Trigger, private(RESET), self._on_reset)
         self._diagnostics_timer = self.create_timer(self._param('diagnostics_period'),
                                                     self._publish_diagnostics)
+        # Triggered by the graph switch's loader thread: parameters are set on the
+        # executor, like every other change of them.
+        self._put_back_guard = self.create_guard_condition(self._put_graph_file_back)
 
     def _log_start(self) -> None:
         log = self.get_logger()
@@ -309,8 +347,7 @@ class PlannerNode(Node):
                     self._log_rejection(source, outcome)
                 elif outcome.action in _REPORT_ACTIONS:
                     self._counts.accepted += 1
-                self._events_pub.publish(
-                    String(data=dumps(event_document(outcome, revision, source))))
+                self._answers.publish(dumps(event_document(outcome, revision, source)))
 
     def _log_rejection(self, source: str, outcome: Outcome) -> None:
         second = int(time.monotonic())
@@ -329,8 +366,8 @@ class PlannerNode(Node):
     def _announce(self, outcome: Outcome, source: str) -> None:
         """An event the node sends of its own accord (a graph switch, a journal that
         failed): on ~/events like the answers, but no report is counted."""
-        self._events_pub.publish(String(data=dumps(event_document(
-            outcome, self._session.planner.revision, source))))
+        self._answers.publish(dumps(event_document(outcome, self._session.planner.revision,
+                                                   source)))
 
     def _tell_journal_error(self) -> None:
         """Say once, on the log and on ~/events, that the journal cannot be written: from
@@ -348,10 +385,12 @@ class PlannerNode(Node):
 
     def diagnostic_status(self) -> DiagnosticStatus:
         """The planner's health as one diagnostic status."""
-        with self._answer_lock:
-            counts = ReportCounts(self._counts.accepted, self._counts.rejected)
+        # Read without the answer lock: while the answers wait for a slow subscriber
+        # (answers.py), the counts may be one answer behind, and diagnostics go on.
+        counts = ReportCounts(self._counts.accepted, self._counts.rejected)
+        loading = self._switch.loading
         return planner_status(self.get_name(), self._session, self._loaded.path, counts,
-                              len(self._queue))
+                              len(self._queue), loading.path if loading else '')
 
     def _publish_diagnostics(self) -> None:
         with self._guarded('diagnostics'), self._lock:
@@ -485,33 +524,38 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------------------------
     # parameters at run time
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Refuse a change before it is applied; a new graph_file is loaded here (it has no
-        side effects) and kept for `_apply_parameters`. Types, ranges and read-only were
-        checked by rclpy against the descriptors before this is called."""
-        staged = None
+        """Refuse a change before it is applied. A new graph_file gets only the checks that
+        cost nothing here (see graph_switch.py): it loads after the reply, off the
+        executor. Types, ranges and read-only were checked by rclpy against the
+        descriptors before this is called."""
         for parameter in parameters:
-            if parameter.name == 'graph_file':
-                try:
-                    staged = (parameter.value, load_task_graph(parameter.value))
-                except PlannerConfigError as err:
-                    reason = (f'graph_file {parameter.value!r} not loaded, keeping '
-                              f'{self._loaded.path}:\n{err}')
-                    self.get_logger().error(reason)
-                    return SetParametersResult(successful=False, reason=reason)
-                except Exception as err:  # noqa: B902 - a bug must not take the node down
-                    self.get_logger().error(traceback.format_exc())
-                    return SetParametersResult(successful=False,
-                                               reason=f'internal error: {err}')
-        self._staged = staged
+            if parameter.name != 'graph_file' or self._switch.putting_back(parameter.value):
+                continue
+            try:
+                refusal = self._switch.request(parameter.value, self._param('graph_file'))
+            except Exception as err:  # noqa: B902 - a bug must not take the node down
+                self.get_logger().error(traceback.format_exc())
+                return SetParametersResult(successful=False, reason=f'internal error: {err}')
+            if refusal is not None:
+                reason = (f'graph_file {parameter.value!r} refused, keeping '
+                          f'{self._loaded.path}: {refusal}')
+                self.get_logger().error(reason)
+                return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         names = {p.name: p for p in parameters}
+        if 'graph_file' in names:
+            request = self._switch.loading
+            if self._switch.putting_back(names['graph_file'].value):
+                self._switch.finished()
+            elif request is not None:
+                self.get_logger().info(f'graph_file: loading {request.path} off the '
+                                       f'executor; the node stays on {self._loaded.path} '
+                                       'until it is ready')
+                self._switch.start()
         with self._guarded('parameter change'), self._lock:
-            if 'graph_file' in names and self._staged is not None \
-                    and self._staged[0] == names['graph_file'].value:
-                self._switch_graph(self._staged[1])
-            elif 'publish_dot' in names:
+            if 'publish_dot' in names:
                 self._publish_dot()
             if 'publish_period' in names:
                 self._state_out.period = names['publish_period'].value
@@ -521,28 +565,67 @@ class PlannerNode(Node):
                 self.destroy_timer(self._diagnostics_timer)
                 self._diagnostics_timer = self.create_timer(
                     names['diagnostics_period'].value, self._publish_diagnostics)
-        self._staged = None
 
-    def _switch_graph(self, loaded: LoadedGraph) -> None:
-        """Start over on another graph (under the lock). The old session lets go of the
-        journal first, so the new one can judge it; the new planner counts revisions on
-        from the old one's, so a client ordering documents by revision never goes back."""
-        old = self._session
-        old.close()
-        self._session = self._open_session(loaded, first_revision=old.planner.revision + 1)
-        self._loaded = loaded
-        top = loaded.graph.top.scope
-        self.get_logger().info(f'switched graph: now {top} ({loaded.path})')
-        self._log_start()
-        self._publish_state(force=True)
-        self._announce(Outcome(True, GRAPH_SWITCHED, loaded.path, top,
-                               f'switched to graph {top} from {loaded.path}; starting '
-                               'over on it'), GRAPH_SWITCH_SOURCE)
-        self._tell_journal_error()
+    def _apply_switch(self, request: SwitchRequest, loaded: LoadedGraph,
+                      planner: Planner) -> None:
+        """The loader thread's end: switch to the loaded graph in one step, under the lock
+        (the journal has the switch before anything is published); the new planner counts
+        revisions on from the old one's, so a client ordering documents by revision never
+        goes back."""
+        refusal = None
+        with self._guarded('graph switch'), self._lock:
+            if self._session.closed:
+                return      # the node is stopping
+            outcome = self._session.switch_graph(loaded.graph, planner)
+            if not outcome.accepted:
+                refusal = outcome
+            else:
+                self._loaded = loaded
+                top = loaded.graph.top.scope
+                self.get_logger().info(f'switched graph: now {top} ({loaded.path}), loaded '
+                                       f'in {time.monotonic() - request.started:.1f} s')
+                self._log_graph_warnings(loaded.graph)
+                self._log_start()
+                self._publish_state(force=True)
+                self._announce(Outcome(True, GRAPH_SWITCHED, loaded.path, top,
+                                       f'switched to graph {top} from {loaded.path}; '
+                                       'starting over on it'), GRAPH_SWITCH_SOURCE)
+            self._tell_journal_error()
+        if refusal is None:
+            self._switch.finished()
+        else:
+            self._switch.refused()
+            self._refuse_switch(request, [refusal.reason], refusal.code)
+
+    def _refuse_switch(self, request: SwitchRequest, problems: list[str],
+                       code: RejectionCode = RejectionCode.GRAPH_ERROR) -> None:
+        """A switch that failed: say so (the problems quote at most a token of a graph
+        file, nothing of any other file), then put graph_file back on the executor."""
+        reason = (f'graph_file {request.path} not loaded, keeping {self._loaded.path}:\n'
+                  + '\n'.join(problems))
+        with self._guarded('graph switch'), self._lock:
+            if self._session.closed:
+                return
+            self.get_logger().error(reason)
+            self._announce(Outcome.rejected(GRAPH_REFUSED, request.path, None,
+                                            Rejection(code, reason)), GRAPH_SWITCH_SOURCE)
+        self._put_back_guard.trigger()
+
+    def _put_graph_file_back(self) -> None:
+        """Executor: graph_file goes back to the graph the node is on (a refused switch)."""
+        request = self._switch.loading
+        if request is None:
+            return
+        with self._guarded('graph_file put back'):
+            self.set_parameters([Parameter('graph_file', value=request.previous)])
+        self._switch.finished()
 
     def destroy_node(self) -> None:
         """Stop the worker (reports still queued are dropped, unanswered, as they would be
         in the subscription's queue), close the journal, then the node."""
+        switch = getattr(self, '_switch', None)
+        if switch is not None:
+            switch.stop()       # a load under way is not waited for: it changes nothing
         worker = getattr(self, '_worker', None)
         if worker is not None:
             with self._queue_changed:
@@ -575,6 +658,11 @@ def main(args: Optional[list[str]] = None) -> int:
         for line in err.lines:
             logger.error(line)
         logger.fatal('not started: fix the problems above')
+        rclpy.try_shutdown()
+        return 1
+    except JournalLocked as err:
+        # The planner that holds the journal goes on untouched; this one never wrote it.
+        logger.fatal(f'not started: {err}')
         rclpy.try_shutdown()
         return 1
     except (Exception, KeyboardInterrupt) as err:  # noqa: B902

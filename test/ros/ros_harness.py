@@ -17,6 +17,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
+from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters, SetParameters
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import String
@@ -102,6 +103,8 @@ class Probe(Node):
         self.next_action_history: dict[str, list[str]] = {a: [] for a in agents}
         self.dot: Optional[str] = None
         self.diagnostics: Optional[DiagnosticArray] = None
+        #: (parameter, value) of the planner's parameter changes, in order.
+        self.parameter_changes: list[tuple[str, object]] = []
         history = LATCHED_QOS
 
         def topic(name: str) -> str:
@@ -114,6 +117,8 @@ class Probe(Node):
         self.create_subscription(String, topic(EVENTS), self._on_event, 100)
         self.create_subscription(DiagnosticArray, DIAGNOSTICS,
                                  self._recorder('diagnostics', None), 10)
+        self.create_subscription(ParameterEvent, '/parameter_events',
+                                 self._on_parameter_event, 100)
         for agent in agents:
             self.create_subscription(String, topic(next_action_topic(agent)),
                                      lambda msg, agent=agent: self._on_next(agent, msg),
@@ -144,6 +149,19 @@ class Probe(Node):
             self.feasible = json.loads(msg.data)
             self.feasible_count += 1
         self._notify(change)
+
+    def _on_parameter_event(self, msg: ParameterEvent) -> None:
+        if msg.node != self.planner:
+            return
+        changes = [(p.name, parameter_value_to_python(p.value))
+                   for p in msg.changed_parameters]
+        self._notify(lambda: self.parameter_changes.extend(changes))
+
+    def wait_parameter(self, name: str, value, after: int = 0) -> None:
+        """Wait until the planner announces (on /parameter_events) that `name` changed to
+        `value`, in a change after the first `after` ones."""
+        self.wait_for(lambda: (name, value) in self.parameter_changes[after:],
+                      f'parameter {name} set to {value!r}')
 
     def _on_event(self, msg: String) -> None:
         self._notify(lambda: self.events.append(json.loads(msg.data)))

@@ -281,24 +281,38 @@ def test_graph_file_change_at_run_time(ros, tmp_path):
                      'reason': event['reason'], 'effects': [], 'revision': old_revision + 1}
     assert table in event['reason']
 
+    # A graph with errors: accepted for loading (it loads off the executor), then
+    # refused on ~/events with the problems, and graph_file is put back.
     broken = tmp_path / 'broken.txt'
     broken.write_text('Broken 2 Root\nRoot 0\nLeaf x\nh1 1 Root 1 -\nLeaf\n')
     feasible_messages = probe.feasible_count
+    changes = len(probe.parameter_changes)
     result = probe.set_planner_parameter('graph_file', str(broken))
-    assert not result.successful
-    assert f'{broken}:3:6: error:' in result.reason, result.reason
-    assert table in result.reason   # says which graph it keeps
+    assert result.successful, result.reason
+    probe.wait_for(lambda: len(probe.events) > events_before + 1, 'the graph_refused event')
+    refused = probe.events[events_before + 1]
+    assert (refused['action'], refused['accepted'], refused['code'], refused['name']) == (
+        'graph_refused', False, 'graph_error', str(broken)), refused
+    assert f'{broken}:3:6: error:' in refused['reason'], refused
+    assert table in refused['reason']   # says which graph it keeps
+    probe.wait_parameter('graph_file', table, after=changes)
     assert probe.planner_parameter('graph_file') == table
     assert json.loads(probe.call('get_plan').message) == switched.plan()
     assert probe.feasible_count == feasible_messages
 
-    # The kept graph still takes reports; the refused switch sent no event.
+    # The kept graph still takes reports.
     [outcome] = switched.session.submit(NODE, 'Plate_initPose')
     assert outcome.accepted
     assert probe.send_and_wait_event(NODE, 'Plate_initPose') == switched.event(
         outcome, SOURCE[NODE])
-    assert [e['action'] for e in probe.events[events_before:]] == ['graph_switched', NODE]
+    assert [e['action'] for e in probe.events[events_before:]] == [
+        'graph_switched', 'graph_refused', NODE]
     assert_probe_matches(probe, switched, 'a report after the refused change')
+
+    # What cannot be a graph file at all is refused in the reply, and nothing changes.
+    result = probe.set_planner_parameter('graph_file', str(tmp_path / 'missing.txt'))
+    assert not result.successful and 'No such file' in result.reason, result.reason
+    assert table in result.reason
 
     result = probe.set_planner_parameter('lower_leaves', 'report')
     assert not result.successful and 'read-only' in result.reason
