@@ -68,7 +68,7 @@ class AnswerChannel:
         # Once given up on, a silent subscriber is not waited for again (until all
         # acknowledge once more): each window would stop the node for `patience`.
         patience = WAIT_SLICE if self._gave_up else self._patience
-        while not self._publisher.wait_for_all_acked(Duration(seconds=WAIT_SLICE)):
+        while not self._acknowledged():
             if self._stopping():
                 break
             if time.monotonic() - start >= patience:
@@ -82,3 +82,9 @@ class AnswerChannel:
             self._gave_up = False
         self.waited += time.monotonic() - start
         self._unconfirmed = 0
+
+    def _acknowledged(self) -> bool:
+        """Ask the subscribers where they are (a heartbeat: the writer's liveliness is
+        asserted by hand) and wait up to WAIT_SLICE for all of them to have everything."""
+        self._publisher.assert_liveliness()
+        return self._publisher.wait_for_all_acked(Duration(seconds=WAIT_SLICE))

@@ -27,10 +27,12 @@ class ReportCounts:
 
 
 def planner_status(node_name: str, session: Session, graph_file: str, counts: ReportCounts,
-                   queued: int, graph_loading: str = '') -> DiagnosticStatus:
+                   queued: int, graph_loading: str = '',
+                   answer_waits: tuple[int, float] = (0, 0.0)) -> DiagnosticStatus:
     """OK while running or solved, WARN at a dead end, ERROR when the journal cannot be
     written; the values say the rest (see docs/ros_interface.md). `graph_loading`: the
-    file of a run-time graph switch being loaded ('' when none)."""
+    file of a run-time graph switch being loaded ('' when none); `answer_waits`: how often
+    and how long (s) the answers waited for slow subscribers of ~/events."""
     planner = session.planner
     if session.journal_error:
         level = DiagnosticStatus.ERROR
@@ -65,6 +67,8 @@ def planner_status(node_name: str, session: Session, graph_file: str, counts: Re
         'journal_file': session.journal_file or '',
         'journal_error': session.journal_error or '',
         'queued_reports': queued,
+        'answer_waits': answer_waits[0],
+        'answer_wait_seconds': f'{answer_waits[1]:.3f}',
         'blocked_hyperarcs': ', '.join(planner.arc_item(a).scoped_name
                                        for a in blocked[:BLOCKED_LISTED])
         + (f' and {len(blocked) - BLOCKED_LISTED} more' if len(blocked) > BLOCKED_LISTED

@@ -36,7 +36,7 @@ from ..core.file_access import not_regular
 from ..core.graph import TaskGraph
 from ..core.graph_file import MAX_FILE_BYTES
 from ..core.planner import Planner
-from .parameters import graph_path, load_task_graph, LoadedGraph, PlannerConfigError
+from .parameters import graph_path, LoadedGraph, PlannerConfigError
 
 #: Problems a refused switch names (on ~/events and in the log); the others are counted.
 PROBLEMS_TOLD = 20
@@ -57,19 +57,21 @@ class GraphSwitch:
 
     `request` (from the set-parameters callback) checks and reserves; `start` (from the
     post-set callback, once the parameter has its new value) starts the loader thread.
-    That thread calls `prepare(graph)` for the planner, then `apply(request, loaded,
+    That thread calls `load(value)` (`parameters.load_task_graph` with the node's
+    allow_lower_outside), `prepare(graph)` for the planner, then `apply(request, loaded,
     planner)`, or `refuse(request, problems)` when the graph does not load. The node
     ends a switch with `finished()`; a refused one first puts the parameter back, and
     `putting_back(value)` lets that change through the callbacks.
     """
 
-    def __init__(self, prepare: Callable[[TaskGraph], Planner],
+    def __init__(self, load: Callable[[str], LoadedGraph],
+                 prepare: Callable[[TaskGraph], Planner],
                  apply: Callable[[SwitchRequest, LoadedGraph, Planner], None],
-                 refuse: Callable[[SwitchRequest, list[str]], None], *,
-                 allow_outside: bool = False, log: Callable[[str], None] = print):
-        self._prepare, self._apply, self._refuse = prepare, apply, refuse
+                 refuse: Callable[[SwitchRequest, list[str]], None],
+                 log: Callable[[str], None]):
+        self._load_graph, self._prepare = load, prepare
+        self._apply, self._refuse = apply, refuse
         self._log = log
-        self._allow_outside = allow_outside
         self._lock = threading.Lock()
         self._request: Optional[SwitchRequest] = None
         self._putting_back = False
@@ -111,7 +113,7 @@ class GraphSwitch:
 
     def _load(self, request: SwitchRequest) -> None:
         try:
-            loaded = load_task_graph(request.value, self._allow_outside)
+            loaded = self._load_graph(request.value)
             planner = self._prepare(loaded.graph)
         except PlannerConfigError as err:
             self._end_refused(request, told(err.lines))

@@ -7,7 +7,8 @@ client); `planner_topic` builds the absolute name a client uses.
 """
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
 
 #: The planner node's default name (its private namespace is ``/andor_planner``).
 NODE_NAME = 'andor_planner'
@@ -72,6 +73,14 @@ REPORT_SUBSCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
 EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+#: The node's own writer of ~/events: EVENTS_QOS with liveliness asserted by hand, which
+#: lets the node send a heartbeat when it waits for its subscribers (answers.py), so they
+#: say at once what they have and what they missed instead of at Fast DDS's next periodic
+#: heartbeat (3 s). Compatible with any subscriber of EVENTS_QOS.
+ANSWERS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE,
+                         liveliness=LivelinessPolicy.MANUAL_BY_TOPIC)
 DIAGNOSTICS_QOS = 10
 
 

@@ -16,7 +16,7 @@ import sys
 import threading
 import time
 import traceback
-from typing import Iterator, Optional
+from typing import Callable, Iterator, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
@@ -43,8 +43,8 @@ from .answers import AnswerChannel
 from .coalescer import Coalescer
 from .diagnostics import planner_status, ReportCounts
 from .graph_switch import GraphSwitch, SwitchRequest
-from .interface import (ANSWER_PATIENCE, ANSWER_WINDOW, ASSIGNMENTS, DIAGNOSTICS,
-                        DIAGNOSTICS_QOS, EVENTS, EVENTS_QOS, FEASIBLE, GET_PLAN, GRAPH_DOT,
+from .interface import (ANSWER_PATIENCE, ANSWER_WINDOW, ANSWERS_QOS, ASSIGNMENTS,
+                        DIAGNOSTICS, DIAGNOSTICS_QOS, EVENTS, FEASIBLE, GET_PLAN, GRAPH_DOT,
                         LATCHED_QOS, next_action_topic, NODE_NAME, private,
                         REPORT_QUEUE_DEPTH, REPORT_SUBSCRIPTION_QOS, REPORT_TOPICS, RESET,
                         UNDO)
@@ -102,13 +102,17 @@ class PlannerNode(Node):
         ~/get_plan (plan document), ~/undo, ~/reset (event document).
     """
 
-    def __init__(self, *, report_queue_limit: int = REPORT_QUEUE_DEPTH, **kwargs):
+    def __init__(self, *, report_queue_limit: int = REPORT_QUEUE_DEPTH,
+                 graph_loader: Callable[[str, bool], LoadedGraph] = load_task_graph,
+                 **kwargs):
         """Declare parameters, load the graph and create the endpoints.
 
         Raises PlannerConfigError (and leaves nothing behind) when a parameter or file
-        cannot be used. `report_queue_limit`: reports that may wait for the worker before
-        more are refused as overloaded. Other keyword arguments go to `rclpy.node.Node`
-        (context, parameter_overrides, ...).
+        cannot be used, JournalLocked when another planner holds the journal.
+        `report_queue_limit`: reports that may wait for the worker before more are refused
+        as overloaded. `graph_loader(graph_file, allow_lower_outside)` loads a graph_file
+        value, at start-up and for a run-time switch (on the switch's thread). Other
+        keyword arguments go to `rclpy.node.Node` (context, parameter_overrides, ...).
         """
         super().__init__(NODE_NAME, **kwargs)
         # Guards the session: callbacks of a multi-threaded executor and direct
@@ -124,6 +128,7 @@ class PlannerNode(Node):
         self._rejections_second = 0
         self._rejections_in_second = 0
         self._queue_limit = report_queue_limit
+        self._graph_loader = graph_loader
         self._stopping = False
         try:
             self._agents, loaded = self._configure()
@@ -132,10 +137,10 @@ class PlannerNode(Node):
         except BaseException:
             self.destroy_node()
             raise
-        self._switch = GraphSwitch(self._session.planner_for, self._apply_switch,
-                                   self._refuse_switch,
-                                   allow_outside=self._param('allow_lower_outside'),
-                                   log=self.get_logger().error)
+        allow_outside = self._param('allow_lower_outside')
+        self._switch = GraphSwitch(lambda value: graph_loader(value, allow_outside),
+                                   self._session.planner_for, self._apply_switch,
+                                   self._refuse_switch, self.get_logger().error)
         # Reports wait here, in arrival order, for the worker thread.
         self._queue: collections.deque[tuple[str, str, bytes]] = collections.deque()
         self._queue_changed = threading.Condition()
@@ -173,8 +178,8 @@ class PlannerNode(Node):
         except PlannerConfigError as err:
             problems += err.lines
         try:
-            loaded = load_task_graph(self._param('graph_file'),
-                                     self._param('allow_lower_outside'))
+            loaded = self._graph_loader(self._param('graph_file'),
+                                        self._param('allow_lower_outside'))
         except PlannerConfigError as err:
             problems += err.lines
         if problems:
@@ -236,7 +241,7 @@ class PlannerNode(Node):
                                   for agent in self._agents.agents}
         self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
         self._answers = AnswerChannel(
-            self.create_publisher(String, private(EVENTS), EVENTS_QOS), ANSWER_WINDOW,
+            self.create_publisher(String, private(EVENTS), ANSWERS_QOS), ANSWER_WINDOW,
             ANSWER_PATIENCE, lambda: self._stopping or not self.context.ok(),
             self.get_logger().warning)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, private(DIAGNOSTICS),
@@ -390,7 +395,8 @@ class PlannerNode(Node):
         counts = ReportCounts(self._counts.accepted, self._counts.rejected)
         loading = self._switch.loading
         return planner_status(self.get_name(), self._session, self._loaded.path, counts,
-                              len(self._queue), loading.path if loading else '')
+                              len(self._queue), loading.path if loading else '',
+                              (self._answers.waits, self._answers.waited))
 
     def _publish_diagnostics(self) -> None:
         with self._guarded('diagnostics'), self._lock:

@@ -36,13 +36,14 @@ STOP_TIMEOUT = 20.0
 
 class EventLog(Node):
     """Every event the planner sends, with a queue as deep as the planner's (a list of a
-    thousand items is a thousand events at once; the probe's queue holds 100)."""
+    thousand items is a thousand events at once; the probe's queue holds 100), or the
+    `qos` given (a keep-all one, say)."""
 
-    def __init__(self, planner: str = PLANNER, **kwargs):
+    def __init__(self, planner: str = PLANNER, qos: QoSProfile = REPORT_QOS, **kwargs):
         super().__init__('event_log', **kwargs)
         self.events: list[dict] = []
         self.changed = threading.Condition()
-        self.create_subscription(String, f'{planner}/events', self._on_event, REPORT_QOS)
+        self.create_subscription(String, f'{planner}/events', self._on_event, qos)
 
     def _on_event(self, msg: String) -> None:
         with self.changed:

@@ -312,11 +312,14 @@ class PlannerUnderTest:
         self.spinner = Spinner(context)
         self._nodes: list[Node] = []
 
-    def planner(self, report_queue_limit: Optional[int] = None, **parameters) -> PlannerNode:
+    def planner(self, report_queue_limit: Optional[int] = None,
+                graph_loader: Optional[Callable] = None, **parameters) -> PlannerNode:
         """A planner node with these ROS parameters (and, to test overload, a report queue
-        shorter than the default)."""
-        options = {} if report_queue_limit is None else {
+        shorter than the default; to hold a graph switch mid-load, a graph loader)."""
+        options: dict = {} if report_queue_limit is None else {
             'report_queue_limit': report_queue_limit}
+        if graph_loader is not None:
+            options['graph_loader'] = graph_loader
         node = PlannerNode(context=self.context, parameter_overrides=[
             Parameter(k, value=v) for k, v in parameters.items()], **options)
         self._nodes.append(self.spinner.add(node))
