@@ -11,9 +11,10 @@ it has room for, so it gets every answer however long the burst; the node slows 
 pace meanwhile (reports wait in the node's queue, then in DDS, and beyond the queue's
 limit are refused as overloaded, each refusal an answer like the others).
 
-A subscriber that acknowledges nothing for `patience` seconds (a stopped process, a hung
-one) is not waited for any longer: one broken client must not stop the cell. The node
-says so once in its log, and goes on; that subscriber may then miss answers.
+A subscriber that has not acknowledged the answers after `patience` seconds (a stopped
+process, a hung one) is not waited for any longer: one broken client must not stop the
+cell. The node says so once in its log, and goes on; that subscriber may then miss
+answers.
 """
 from __future__ import annotations
 
@@ -39,17 +40,21 @@ class AnswerChannel:
     """
 
     def __init__(self, publisher: Publisher, window: int, patience: float,
-                 stopping: Callable[[], bool], warn: Callable[[str], None]):
+                 stopping: Callable[[], bool], warn: Callable[[str], None],
+                 inform: Callable[[str], None]):
         self._publisher = publisher
         self._window = window
         self._patience = patience
         self._stopping = stopping
         self._warn = warn
+        self._inform = inform
         self._lock = threading.Lock()
         self._unconfirmed = 0
         #: Times the channel waited for subscribers, and for how long in all (seconds).
         self.waits = 0
         self.waited = 0.0
+        #: True while the answers wait for the subscribers.
+        self.waiting = False
         self._gave_up = False
 
     def publish(self, data: str) -> None:
@@ -65,22 +70,29 @@ class AnswerChannel:
         runs out); then the window starts again."""
         start = time.monotonic()
         self.waits += 1
+        self.waiting = True
         # Once given up on, a silent subscriber is not waited for again (until all
         # acknowledge once more): each window would stop the node for `patience`.
         patience = WAIT_SLICE if self._gave_up else self._patience
-        while not self._acknowledged():
+        acknowledged = self._acknowledged()
+        if not acknowledged:
+            self._inform(f'~/events: {self._unconfirmed} answers not acknowledged yet; '
+                         'waiting for the subscribers before sending more')
+        while not acknowledged:
             if self._stopping():
                 break
             if time.monotonic() - start >= patience:
                 if not self._gave_up:
-                    self._warn(f'~/events: a subscriber has acknowledged no answer for '
-                               f'{self._patience:.0f} s; the node goes on without waiting '
-                               'for it (it may miss answers)')
+                    self._warn(f'~/events: a subscriber has not acknowledged the answers '
+                               f'for {self._patience:.0f} s; the node goes on without '
+                               'waiting for it (it may miss answers)')
                 self._gave_up = True
                 break
+            acknowledged = self._acknowledged()
         else:
             self._gave_up = False
         self.waited += time.monotonic() - start
+        self.waiting = False
         self._unconfirmed = 0
 
     def _acknowledged(self) -> bool:

@@ -28,11 +28,13 @@ class ReportCounts:
 
 def planner_status(node_name: str, session: Session, graph_file: str, counts: ReportCounts,
                    queued: int, graph_loading: str = '',
-                   answer_waits: tuple[int, float] = (0, 0.0)) -> DiagnosticStatus:
+                   answer_waits: tuple[int, float, bool] = (0, 0.0, False)
+                   ) -> DiagnosticStatus:
     """OK while running or solved, WARN at a dead end, ERROR when the journal cannot be
     written; the values say the rest (see docs/ros_interface.md). `graph_loading`: the
     file of a run-time graph switch being loaded ('' when none); `answer_waits`: how often
-    and how long (s) the answers waited for slow subscribers of ~/events."""
+    and how long (s) the answers waited for slow subscribers of ~/events, and whether they
+    wait now."""
     planner = session.planner
     if session.journal_error:
         level = DiagnosticStatus.ERROR
@@ -69,6 +71,7 @@ def planner_status(node_name: str, session: Session, graph_file: str, counts: Re
         'queued_reports': queued,
         'answer_waits': answer_waits[0],
         'answer_wait_seconds': f'{answer_waits[1]:.3f}',
+        'answers_waiting': answer_waits[2],
         'blocked_hyperarcs': ', '.join(planner.arc_item(a).scoped_name
                                        for a in blocked[:BLOCKED_LISTED])
         + (f' and {len(blocked) - BLOCKED_LISTED} more' if len(blocked) > BLOCKED_LISTED

@@ -243,7 +243,7 @@ class PlannerNode(Node):
         self._answers = AnswerChannel(
             self.create_publisher(String, private(EVENTS), ANSWERS_QOS), ANSWER_WINDOW,
             ANSWER_PATIENCE, lambda: self._stopping or not self.context.ok(),
-            self.get_logger().warning)
+            self.get_logger().warning, self.get_logger().info)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, private(DIAGNOSTICS),
                                                       DIAGNOSTICS_QOS)
         self._state_out = Coalescer(self._param('publish_period'), self._publish_latched)
@@ -396,7 +396,8 @@ class PlannerNode(Node):
         loading = self._switch.loading
         return planner_status(self.get_name(), self._session, self._loaded.path, counts,
                               len(self._queue), loading.path if loading else '',
-                              (self._answers.waits, self._answers.waited))
+                              (self._answers.waits, self._answers.waited,
+                               self._answers.waiting))
 
     def _publish_diagnostics(self) -> None:
         with self._guarded('diagnostics'), self._lock:
