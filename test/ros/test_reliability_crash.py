@@ -13,6 +13,7 @@ from __future__ import annotations
 import collections
 import json
 import math
+import os
 import random
 import signal
 from typing import Optional
@@ -175,3 +176,116 @@ def test_sigkill_at_random_points_and_restart_resumes_from_the_journal(tmp_path)
     assert whens == {'at once', 'after the first answer', 'after the state moved'}, \
         kill_points
     assert any(point.startswith('undo') for point in kill_points), kill_points
+
+
+# ----------------------------------------------------------------------------------------
+# Across segment boundaries: a reset, a run-time graph switch, a reset after it.
+def resumed_from(journal: str) -> Planner:
+    """What a restarted node must show: the journal's current segment replayed on the
+    graph the run is on, from the revision the segment records (as `Session` resumes)."""
+    contents = read_journal(journal)
+    planner = Planner(load_graph(contents.graph.file),
+                      first_revision=contents.run_first_revision,
+                      unavailable=dict(contents.header.unavailable))
+    assert replay(planner, contents.run_entries, lambda message: None) == \
+        len(contents.run_entries)
+    return planner
+
+
+def play(probe: Probe, planner: Planner, reports: int) -> None:
+    for _ in range(reports):
+        report_and_wait(probe, planner)
+
+
+def settled(probe: Probe, planner: Planner, what: str) -> dict:
+    """Wait until the node shows `planner`'s state, revision included; return it."""
+    want = as_json(feasible_document(planner))
+    probe.wait_for(lambda: probe.feasible == want, f'{what}: ~/feasible')
+    return probe.feasible
+
+
+def test_sigkill_across_resets_and_a_graph_switch_resumes_what_was_published(tmp_path):
+    """Killed after a reset, after a run-time switch, after a reset on the switched-to
+    graph and in the middle of a switch, and restarted each time with the first command
+    line: the node shows exactly the state it had published last, revision included, on
+    whichever graph the run was (or the state in flight, which the journal then has)."""
+    first = write_table(str(tmp_path / 'first'), 3, hierarchical=True)
+    second = write_table(str(tmp_path / 'second'), 2)
+    journal = str(tmp_path / 'journal.jsonl')
+    domain = subprocess_domain()
+    env = ros_environment(tmp_path, domain)
+    command_line = {'graph_file': first, 'journal_file': journal}
+    shown: Optional[dict] = None
+
+    def life(drive) -> str:
+        """Start the node, check it resumed what was shown, drive it, SIGKILL it; return
+        its log."""
+        nonlocal shown
+        node = PlannerProcess(tmp_path, env, unique_namespace('segments'), command_line)
+        try:
+            with localhost_ros(domain) as ros:
+                probe = ros.probe(node.planner)
+                planner = resumed_from(journal)
+                restarted = settled(probe, planner, 'after the restart')
+                if shown is not None:
+                    assert restarted == shown, 'the restart does not show what was published'
+                plan = json.loads(probe.call('get_plan').message)
+                assert plan == as_json(plan_document(planner))
+                shown = drive(probe, planner)
+                node.kill()
+            return node.log()
+        finally:
+            node.close()
+
+    def reset_then_play(probe: Probe, planner: Planner) -> dict:
+        play(probe, planner, 3)
+        assert probe.call('reset').success
+        planner.reset()
+        play(probe, planner, 2)
+        return settled(probe, planner, 'after the reset')
+
+    def switch_then_play(probe: Probe, planner: Planner) -> dict:
+        revision = planner.revision
+        assert probe.set_planner_parameter('graph_file', second).successful
+        probe.wait_for(lambda: any(e['action'] == 'graph_switched' for e in probe.events),
+                       'graph_switched')
+        switched = Planner(load_graph(second), first_revision=revision + 1)
+        play(probe, switched, 2)
+        return settled(probe, switched, 'after the switch')
+
+    def reset_on_the_second_graph(probe: Probe, planner: Planner) -> dict:
+        assert probe.planner_parameter('graph_file') == second
+        assert probe.call('reset').success
+        planner.reset()
+        play(probe, planner, 1)
+        return settled(probe, planner, 'after a reset on the second graph')
+
+    def switch_in_flight(probe: Probe, planner: Planner) -> dict:
+        assert probe.set_planner_parameter('graph_file', first).successful
+        return shown    # killed before the switch is known to be done: see below
+
+    life(reset_then_play)
+    assert os.path.exists(f'{journal}.1'), 'the reset started no segment'
+    life(switch_then_play)
+    log = life(reset_on_the_second_graph)
+    assert 'which the run had switched to' in log and f'graph_file is now {second}' in log
+    life(switch_in_flight)
+    shown_before_the_switch = shown
+    node = PlannerProcess(tmp_path, env, unique_namespace('segments'), command_line)
+    try:
+        with localhost_ros(domain) as ros:
+            probe = ros.probe(node.planner)
+            planner = resumed_from(journal)
+            restarted = settled(probe, planner, 'after the switch in flight')
+            if read_journal(journal).graph.file == first:
+                assert restarted['revision'] == shown_before_the_switch['revision'] + 1
+                assert restarted['graph'] == 'TableAssembly' and planner.accepted_count == 0
+            else:
+                assert restarted == shown_before_the_switch
+            while not planner.solved:
+                report_and_wait(probe, planner)
+            assert settled(probe, planner, 'the end')['solved'] is True
+        assert node.stop() == 0
+        assert 'Traceback' not in node.log()
+    finally:
+        node.close()
