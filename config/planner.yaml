@@ -7,10 +7,14 @@
 andor_planner:
   ros__parameters:
     # Top-level AND/OR graph file; empty: the shipped two-leg table assembly.
-    # Settable at run time: the new graph is checked first (a broken one is refused and the
-    # old one stays); the run starts over on it, revisions go on increasing, and ~/events
-    # says graph_switched.
+    # Settable at run time: the reply comes at once (a file that cannot be a graph file is
+    # refused there), the graph loads in the background while the node answers on the old
+    # one, then the run starts over on it (revisions go on increasing) and ~/events says
+    # graph_switched; a graph that does not load is graph_refused, with the problems, and
+    # graph_file is put back.
     graph_file: ""
+    # Read lower graphs from outside the top graph's folder tree too (false: refused unread).
+    allow_lower_outside: false
     # YAML file assigning hyper-arcs to agents; empty: the human_suffix convention.
     agents_file: ""
     # Hyper-arcs whose name ends in this belong to human_agent; all others to robot_agent.

@@ -47,9 +47,9 @@ REPORT_QUEUE_DEPTH = 10000
 EVENTS_QUEUE_DEPTH = REPORT_QUEUE_DEPTH
 
 #: Answers the node may have sent that some subscriber has not acknowledged: before it
-#: sends more, it waits for them (see answers.py). Half the events' depth, so the writer
-#: never has to drop an answer a subscriber has not got.
-ANSWER_WINDOW = EVENTS_QUEUE_DEPTH // 2
+#: sends more, it waits for them (see answers.py). Below the events' depth, so the writer
+#: never has to drop an answer a subscriber has not got (the tenth left is a margin).
+ANSWER_WINDOW = EVENTS_QUEUE_DEPTH * 9 // 10
 #: Seconds the node waits for a subscriber of ~/events that acknowledges nothing before
 #: it goes on without it (longer than Fast DDS's 3 s heartbeat period, after which a
 #: subscriber that had no room asks for what it missed).

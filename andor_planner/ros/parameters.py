@@ -97,9 +97,11 @@ def _descriptor(description: str, *, read_only: bool = False,
 PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
     'graph_file': ('', _descriptor(
         'Top-level AND/OR graph file. Empty: the shipped two-leg table assembly. Setting it at '
-        'run time loads and checks the new graph first, then starts over on it (revisions go '
-        'on increasing; ~/events says graph_switched); a graph with errors is refused with '
-        'the problems and the old graph stays.')),
+        'run time answers at once (a path that cannot be a graph file is refused in the '
+        'reply), loads the graph in the background while the node goes on on the old one, '
+        'then starts over on it (revisions go on increasing; ~/events says graph_switched). '
+        'A graph that does not load: ~/events says graph_refused with the problems, and '
+        'graph_file is put back. One switch at a time.')),
     'allow_lower_outside': (False, _descriptor(
         'Read lower graphs from outside the top graph\'s folder tree too (a graph file '
         'naming ../x or /abs/x). False: such a graph is refused unread, so a graph file '

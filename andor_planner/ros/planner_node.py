@@ -78,24 +78,30 @@ class PlannerNode(Node):
     """The AND/OR graph task planner as a ROS 2 node (named ``andor_planner``).
 
     Parameters (see `parameters.PARAMETERS` for the descriptions):
-        graph_file (string, '' = shipped example; settable at run time), agents_file,
-        human_suffix, human_agent, robot_agent, auto_solve_parents, lower_leaves ('auto' or
-        'report'), journal_file (all read-only), publish_dot (bool), publish_period (double,
-        0 to 1 s), dot_period (double, 0 to 60 s), diagnostics_period (double, 0.1 to 60 s).
+        graph_file (string, '' = shipped example; settable at run time: loaded off the
+        executor, see graph_switch.py), allow_lower_outside, agents_file, human_suffix,
+        human_agent, robot_agent, auto_solve_parents, lower_leaves ('auto' or 'report'),
+        failures_to_block, journal_file (all read-only), publish_dot (bool),
+        publish_period (double, 0 to 1 s), dot_period (double, 0 to 60 s),
+        diagnostics_period (double, 0.1 to 60 s).
 
     Subscriptions (std_msgs/String, taken serialized so the size limit applies before
-    decoding; reliable, volatile, keep-last REPORT_QUEUE_DEPTH):
-        ~/solved_nodes, ~/solved_hyperarcs: a bare name, {"name", "graph", "agent"} or a list.
+    decoding; reliable, volatile, keep-all: reports not taken yet wait in DDS, never
+    dropped on the node's side; at most REPORT_QUEUE_DEPTH wait for the worker, beyond
+    that a report is refused as overloaded):
+        ~/solved_nodes, ~/solved_hyperarcs, ~/failed_hyperarcs: a bare name,
+        {"name", "graph", "agent"} or a list; ~/agent_availability.
 
     Publishers:
         ~/feasible, ~/assignments (JSON), ~/<agent>/next_action (``scope:arc`` or ''),
         ~/graph_dot (DOT text): std_msgs/String, latched (reliable, transient_local, depth
         1), published when the planner's state changed, at most every publish_period
         (dot_period) seconds, always the latest state.
-        ~/events (std_msgs/String JSON, reliable, volatile, depth EVENTS_QUEUE_DEPTH): every
-        report, undo and reset, accepted or rejected with a code and the reason (an
-        accepted one only once it is in the journal); a graph switch; a journal that can no
-        longer be written.
+        ~/events (std_msgs/String JSON, reliable, volatile, depth EVENTS_QUEUE_DEPTH, at
+        most ANSWER_WINDOW unacknowledged: see answers.py): every report, undo and reset,
+        accepted or rejected with a code and the reason (an accepted one only once it is
+        in the journal); a graph switched or refused; a journal that can no longer be
+        written.
         /diagnostics (diagnostic_msgs/DiagnosticArray), every diagnostics_period seconds.
 
     Services (std_srvs/Trigger, JSON in ``message``):

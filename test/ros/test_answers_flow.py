@@ -29,8 +29,8 @@ from ros_harness import subprocess_domain, TIMEOUT
 
 KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-#: More answers than the window and than a stuck reader holds.
-REPORTS = 2 * ANSWER_WINDOW + 2000
+#: More answers than the window (and so than a stuck reader holds).
+REPORTS = ANSWER_WINDOW + 1000
 STUCK_CLIENT = os.path.join(os.path.dirname(__file__), 'stuck_client.py')
 
 
