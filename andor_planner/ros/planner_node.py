@@ -30,10 +30,10 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from ..core.agents import AgentConfig
-from ..core.graph import load_graph, TaskGraph
 from ..core.documents import (assignments_document, dumps, event_document, feasible_document,
                               plan_document, scoped_name)
 from ..core.dot import to_dot
+from ..core.graph import load_graph, TaskGraph
 from ..core.journal import JournalLocked
 from ..core.outcomes import Outcome, Rejection, RejectionCode
 from ..core.planner import LOWER_LEAVES_MODES, Planner
@@ -585,14 +585,12 @@ class PlannerNode(Node):
         (the journal has the switch before anything is published); the new planner counts
         revisions on from the old one's, so a client ordering documents by revision never
         goes back."""
-        refusal = None
+        outcome: Optional[Outcome] = None
         with self._guarded('graph switch'), self._lock:
             if self._session.closed:
                 return      # the node is stopping
             outcome = self._session.switch_graph(loaded.graph, planner)
-            if not outcome.accepted:
-                refusal = outcome
-            else:
+            if outcome.accepted:
                 self._loaded = loaded
                 top = loaded.graph.top.scope
                 self.get_logger().info(f'switched graph: now {top} ({loaded.path}), loaded '
@@ -604,11 +602,17 @@ class PlannerNode(Node):
                                        f'switched to graph {top} from {loaded.path}; '
                                        'starting over on it'), GRAPH_SWITCH_SOURCE)
             self._tell_journal_error()
-        if refusal is None:
+        if outcome is not None and outcome.accepted:
             self._switch.finished()
+            return
+        # The session refused it (its journal cannot be written), or a bug interrupted it
+        # before the switch: the node is on the old graph, so graph_file goes back.
+        self._switch.refused()
+        if outcome is None:
+            self._refuse_switch(request, ['internal error while switching; see the node '
+                                          'log'], RejectionCode.INTERNAL_ERROR)
         else:
-            self._switch.refused()
-            self._refuse_switch(request, [refusal.reason], refusal.code)
+            self._refuse_switch(request, [outcome.reason], outcome.code)
 
     def _refuse_switch(self, request: SwitchRequest, problems: list[str],
                        code: RejectionCode = RejectionCode.GRAPH_ERROR) -> None:

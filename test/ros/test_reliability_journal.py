@@ -157,6 +157,16 @@ def test_a_journal_whose_folder_cannot_be_made_refuses_every_change(ros, logs, t
     assert_probe_matches(probe, expected, 'the initial state')
     logs.wait_for('the journal cannot be written', Log.ERROR)
     assert_refuses_changes(probe, expected, 'Not a directory')
+    # A run-time switch could not be kept either: refused, graph_file put back.
+    changes = len(probe.parameter_changes)
+    assert probe.set_planner_parameter('graph_file', table(tmp_path, 3)).successful
+    probe.wait_for(lambda: any(e['action'] == 'graph_refused' for e in probe.events),
+                   'graph_refused')
+    [refused] = [e for e in probe.events if e['action'] == 'graph_refused']
+    assert_code(refused, RejectionCode.JOURNAL_ERROR)
+    assert 'Not a directory' in refused['reason'], refused
+    probe.wait_parameter('graph_file', top, after=changes)
+    assert_probe_matches(probe, expected, 'the old graph, after the refused switch')
     assert blocker.read_text() == 'a file where the journal folder would be\n'
 
 
