@@ -27,9 +27,14 @@ class ReportCounts:
 
 
 def planner_status(node_name: str, session: Session, graph_file: str, counts: ReportCounts,
-                   queued: int) -> DiagnosticStatus:
+                   queued: int, graph_loading: str = '',
+                   answer_waits: tuple[int, float, bool] = (0, 0.0, False)
+                   ) -> DiagnosticStatus:
     """OK while running or solved, WARN at a dead end, ERROR when the journal cannot be
-    written; the values say the rest (see docs/ros_interface.md)."""
+    written; the values say the rest (see docs/ros_interface.md). `graph_loading`: the
+    file of a run-time graph switch being loaded ('' when none); `answer_waits`: how often
+    and how long (s) the answers waited for slow subscribers of ~/events, and whether they
+    wait now."""
     planner = session.planner
     if session.journal_error:
         level = DiagnosticStatus.ERROR
@@ -51,6 +56,7 @@ def planner_status(node_name: str, session: Session, graph_file: str, counts: Re
     values = {
         'graph_loaded': 'true',
         'graph_file': graph_file,
+        'graph_loading': graph_loading,
         'graph': planner.graph.top.scope,
         'revision': planner.revision,
         'solved': planner.solved,
@@ -63,6 +69,9 @@ def planner_status(node_name: str, session: Session, graph_file: str, counts: Re
         'journal_file': session.journal_file or '',
         'journal_error': session.journal_error or '',
         'queued_reports': queued,
+        'answer_waits': answer_waits[0],
+        'answer_wait_seconds': f'{answer_waits[1]:.3f}',
+        'answers_waiting': answer_waits[2],
         'blocked_hyperarcs': ', '.join(planner.arc_item(a).scoped_name
                                        for a in blocked[:BLOCKED_LISTED])
         + (f' and {len(blocked) - BLOCKED_LISTED} more' if len(blocked) > BLOCKED_LISTED

@@ -7,7 +7,8 @@ client); `planner_topic` builds the absolute name a client uses.
 """
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
 
 #: The planner node's default name (its private namespace is ``/andor_planner``).
 NODE_NAME = 'andor_planner'
@@ -51,6 +52,14 @@ EVENTS_QUEUE_DEPTH = REPORT_QUEUE_DEPTH
 #: so the queue holds a few seconds of changes at the node's fastest (one per 5 ms); a
 #: client that falls further behind sees a gap in the revisions and reads ~/feasible again.
 DELTA_QUEUE_DEPTH = 1000
+#: Answers the node may have sent that some subscriber has not acknowledged: before it
+#: sends more, it waits for them (see answers.py). Below the events' depth, so the writer
+#: never has to drop an answer a subscriber has not got (the tenth left is a margin).
+ANSWER_WINDOW = EVENTS_QUEUE_DEPTH * 9 // 10
+#: Seconds the node waits for a subscriber of ~/events that acknowledges nothing before
+#: it goes on without it (longer than Fast DDS's 3 s heartbeat period, after which a
+#: subscriber that had no room asks for what it missed).
+ANSWER_PATIENCE = 10.0
 
 #: Reliable, keep-last 1, transient_local: a subscriber that joins late gets the last state.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -60,6 +69,12 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPORT_QUEUE_DEPTH,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+#: The node's own report subscriptions: keep-all, so that reports the node has not taken
+#: yet are never dropped on its side (a keep-last reader drops its oldest when full;
+#: a keep-all one stops acknowledging, and the reporter's writer holds them).
+REPORT_SUBSCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                     reliability=ReliabilityPolicy.RELIABLE,
+                                     durability=DurabilityPolicy.VOLATILE)
 #: Events: reliable, volatile (an answer is for who was listening when it was given).
 EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
                         reliability=ReliabilityPolicy.RELIABLE,
@@ -68,6 +83,14 @@ EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPT
 DELTA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DELTA_QUEUE_DEPTH,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+#: The node's own writer of ~/events: EVENTS_QOS with liveliness asserted by hand, which
+#: lets the node send a heartbeat when it waits for its subscribers (answers.py), so they
+#: say at once what they have and what they missed instead of at Fast DDS's next periodic
+#: heartbeat (3 s). Compatible with any subscriber of EVENTS_QOS.
+ANSWERS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE,
+                         liveliness=LivelinessPolicy.MANUAL_BY_TOPIC)
 DIAGNOSTICS_QOS = 10
 
 

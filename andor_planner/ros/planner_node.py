@@ -18,7 +18,7 @@ import sys
 import threading
 import time
 import traceback
-from typing import Iterator, Optional
+from typing import Callable, Iterator, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
@@ -37,16 +37,21 @@ from ..core.documents import (assignments_document, dumps, event_document, plan_
                               plan_summary, scoped_name)
 from ..core.dot import to_dot
 from ..core.feasible_delta import FeasibleWriter
+from ..core.graph import load_graph, TaskGraph
+from ..core.journal import JournalLocked
 from ..core.outcomes import Outcome, Rejection, RejectionCode
-from ..core.planner import LOWER_LEAVES_MODES
+from ..core.planner import LOWER_LEAVES_MODES, Planner
 from ..core.problems import ReportFormatError
 from ..core.session import Session
+from .answers import AnswerChannel
 from .coalescer import Coalescer
 from .diagnostics import planner_status, ReportCounts
-from .interface import (ASSIGNMENTS, DELTA_QOS, DIAGNOSTICS, DIAGNOSTICS_QOS, EVENTS,
-                        EVENTS_QOS, FEASIBLE, FEASIBLE_DELTA, GET_PLAN, GRAPH_DOT, LATCHED_QOS,
-                        next_action_topic, NODE_NAME, private, REPORT_QOS, REPORT_QUEUE_DEPTH,
-                        REPORT_TOPICS, RESET, UNDO)
+from .graph_switch import GraphSwitch, SwitchRequest
+from .interface import (ANSWER_PATIENCE, ANSWER_WINDOW, ANSWERS_QOS, ASSIGNMENTS, DELTA_QOS,
+                        DIAGNOSTICS, DIAGNOSTICS_QOS, EVENTS, FEASIBLE, FEASIBLE_DELTA,
+                        GET_PLAN, GRAPH_DOT, LATCHED_QOS, next_action_topic, NODE_NAME,
+                        private, REPORT_QUEUE_DEPTH, REPORT_SUBSCRIPTION_QOS, REPORT_TOPICS,
+                        RESET, UNDO)
 from .parameters import (load_agent_config, load_task_graph, LoadedGraph, PARAMETERS,
                          PlannerConfigError)
 from .process import (EXIT_USAGE, ignore_late_interrupts, init_ros, RosArgumentsError,
@@ -76,8 +81,9 @@ DOT_RECHECK_PERIOD = 1.0
 #: The `source` of the events the node sends of its own accord.
 JOURNAL_SOURCE = 'journal'
 GRAPH_SWITCH_SOURCE = 'graph_file'
-#: The `action` of the event that says the graph was switched.
+#: The `action` of the events that say the graph was switched, or that a switch failed.
 GRAPH_SWITCHED = 'graph_switched'
+GRAPH_REFUSED = 'graph_refused'
 #: Report actions (the others are undo, reset and the node's own events).
 _REPORT_ACTIONS = frozenset(REPORT_TOPICS.values())
 
@@ -86,15 +92,20 @@ class PlannerNode(Node):
     """The AND/OR graph task planner as a ROS 2 node (named ``andor_planner``).
 
     Parameters (see `parameters.PARAMETERS` for the descriptions):
-        graph_file (string, '' = shipped example; settable at run time), agents_file,
-        human_suffix, human_agent, robot_agent, auto_solve_parents, lower_leaves ('auto' or
-        'report'), journal_file (all read-only), publish_dot (bool), publish_period (double,
-        0 to 1 s), dot_period (double, 0 to 60 s), progress_period (double, 0 to 60 s),
+        graph_file (string, '' = shipped example; settable at run time: loaded off the
+        executor, see graph_switch.py), allow_lower_outside, agents_file, human_suffix,
+        human_agent, robot_agent, auto_solve_parents, lower_leaves ('auto' or 'report'),
+        failures_to_block, journal_file (all read-only), publish_dot (bool),
+        publish_period (double, 0 to 1 s), dot_period (double, 0 to 60 s),
+        progress_period (double, 0 to 60 s),
         diagnostics_period (double, 0.1 to 60 s).
 
     Subscriptions (std_msgs/String, taken serialized so the size limit applies before
-    decoding; reliable, volatile, keep-last REPORT_QUEUE_DEPTH):
-        ~/solved_nodes, ~/solved_hyperarcs: a bare name, {"name", "graph", "agent"} or a list.
+    decoding; reliable, volatile, keep-all: reports not taken yet wait in DDS, never
+    dropped on the node's side; at most REPORT_QUEUE_DEPTH wait for the worker, beyond
+    that a report is refused as overloaded):
+        ~/solved_nodes, ~/solved_hyperarcs, ~/failed_hyperarcs: a bare name,
+        {"name", "graph", "agent"} or a list; ~/agent_availability.
 
     Publishers:
         ~/feasible, ~/assignments (JSON), ~/<agent>/next_action (``scope:arc`` or ''),
@@ -104,23 +115,28 @@ class PlannerNode(Node):
         subscribes to it.
         ~/feasible_delta (JSON, reliable, volatile, depth DELTA_QUEUE_DEPTH): what changed
         in ~/feasible, beside each of its publications, while someone subscribes to it.
-        ~/events (std_msgs/String JSON, reliable, volatile, depth EVENTS_QUEUE_DEPTH): every
-        report, undo and reset, accepted or rejected with a code and the reason (an
-        accepted one only once it is in the journal); a graph switch; a journal that can no
-        longer be written.
+        ~/events (std_msgs/String JSON, reliable, volatile, depth EVENTS_QUEUE_DEPTH, at
+        most ANSWER_WINDOW unacknowledged: see answers.py): every report, undo and reset,
+        accepted or rejected with a code and the reason (an accepted one only once it is
+        in the journal); a graph switched or refused; a journal that can no longer be
+        written.
         /diagnostics (diagnostic_msgs/DiagnosticArray), every diagnostics_period seconds.
 
     Services (std_srvs/Trigger, JSON in ``message``):
         ~/get_plan (plan document), ~/undo, ~/reset (event document).
     """
 
-    def __init__(self, *, report_queue_limit: int = REPORT_QUEUE_DEPTH, **kwargs):
+    def __init__(self, *, report_queue_limit: int = REPORT_QUEUE_DEPTH,
+                 graph_loader: Callable[[str, bool], LoadedGraph] = load_task_graph,
+                 **kwargs):
         """Declare parameters, load the graph and create the endpoints.
 
         Raises PlannerConfigError (and leaves nothing behind) when a parameter or file
-        cannot be used. `report_queue_limit`: reports that may wait for the worker before
-        more are refused as overloaded. Other keyword arguments go to `rclpy.node.Node`
-        (context, parameter_overrides, ...).
+        cannot be used, JournalLocked when another planner holds the journal.
+        `report_queue_limit`: reports that may wait for the worker before more are refused
+        as overloaded. `graph_loader(graph_file, allow_lower_outside)` loads a graph_file
+        value, at start-up and for a run-time switch (on the switch's thread). Other
+        keyword arguments go to `rclpy.node.Node` (context, parameter_overrides, ...).
         """
         super().__init__(NODE_NAME, **kwargs)
         # Guards the session: callbacks of a multi-threaded executor and direct
@@ -147,19 +163,24 @@ class PlannerNode(Node):
         self._rejections_second = 0
         self._rejections_in_second = 0
         self._queue_limit = report_queue_limit
+        self._graph_loader = graph_loader
+        self._stopping = False
         started = time.monotonic()
         try:
-            self._agents, self._loaded = self._configure()
+            self._agents, loaded_graph = self._configure()
             loaded = time.monotonic()
-            self._session = self._open_session(self._loaded)
+            self._session = self._open_session(loaded_graph)
+            self._loaded = self._graph_in_use(loaded_graph)
         except BaseException:
             self.destroy_node()
             raise
-        self._staged: Optional[tuple[str, LoadedGraph]] = None
+        allow_outside = self._param('allow_lower_outside')
+        self._switch = GraphSwitch(lambda value: graph_loader(value, allow_outside),
+                                   self._session.planner_for, self._apply_switch,
+                                   self._refuse_switch, self.get_logger().error)
         # Reports wait here, in arrival order, for the worker thread.
         self._queue: collections.deque[tuple[str, str, bytes]] = collections.deque()
         self._queue_changed = threading.Condition()
-        self._stopping = False
         # A batch is being applied (by the worker, or by an executor callback that found
         # the node idle): the next one waits for it, so reports keep their order.
         self._applying = False
@@ -200,7 +221,8 @@ class PlannerNode(Node):
         except PlannerConfigError as err:
             problems += err.lines
         try:
-            loaded = load_task_graph(self._param('graph_file'))
+            loaded = self._graph_loader(self._param('graph_file'),
+                                        self._param('allow_lower_outside'))
         except PlannerConfigError as err:
             problems += err.lines
         if problems:
@@ -210,17 +232,19 @@ class PlannerNode(Node):
     def _param(self, name: str):
         return self.get_parameter(name).value
 
-    def _open_session(self, loaded: LoadedGraph, first_revision: int = 1) -> Session:
-        for warning in loaded.graph.warnings:
-            self.get_logger().warning(str(warning))
-        for key in self._agents.unknown_assignments(loaded.graph):
-            self.get_logger().warning(f'agents: "{key}" assigns no hyper-arc of this graph')
+    def _open_session(self, loaded: LoadedGraph) -> Session:
+        """The session, resumed from the journal (on the graph its run had switched to,
+        if it had). Raises JournalLocked when another planner holds the journal."""
+        allow_outside = self._param('allow_lower_outside')
         session = Session(loaded.graph, self._agents,
                           auto_solve_parents=self._param('auto_solve_parents'),
                           lower_leaves=self._param('lower_leaves'),
                           failures_to_block=self._param('failures_to_block'),
                           journal_file=self._param('journal_file') or None,
-                          log=self.get_logger().warning, first_revision=first_revision)
+                          log=self.get_logger().warning,
+                          graph_loader=lambda path: load_graph(
+                              path, allow_outside=allow_outside))
+        self._log_graph_warnings(session.graph)
         if session.replayed:
             self.get_logger().info(f'resumed from the journal: {session.replayed} entries '
                                    'replayed')
@@ -229,6 +253,25 @@ class PlannerNode(Node):
         self._was_solved = session.planner.solved
         self._was_dead_end = session.planner.dead_end
         return session
+
+    def _graph_in_use(self, loaded: LoadedGraph) -> LoadedGraph:
+        """The graph the session is on: the command line's, or the one the journal's run
+        had switched to at run time; then graph_file names that one, so the parameter
+        always says which graph the node is on."""
+        graph = self._session.graph
+        if graph is loaded.graph:
+            return loaded
+        self.set_parameters([Parameter('graph_file', value=graph.path)])
+        self.get_logger().warning(
+            f'graph_file is now {graph.path}, the graph the journal\'s run had switched '
+            f'to, not {loaded.path} from the command line')
+        return LoadedGraph(graph, graph.path, 'the journal (the run had switched to it)')
+
+    def _log_graph_warnings(self, graph: TaskGraph) -> None:
+        for warning in graph.warnings:
+            self.get_logger().warning(str(warning))
+        for key in self._agents.unknown_assignments(graph):
+            self.get_logger().warning(f'agents: "{key}" assigns no hyper-arc of this graph')
 
     def _latched_publisher(self, topic: str) -> Publisher:
         return self.create_publisher(String, private(topic), LATCHED_QOS)
@@ -244,7 +287,10 @@ class PlannerNode(Node):
         self._next_action_pubs = {agent: self._latched_publisher(next_action_topic(agent))
                                   for agent in self._agents.agents}
         self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
-        self._events_pub = self.create_publisher(String, private(EVENTS), EVENTS_QOS)
+        self._answers = AnswerChannel(
+            self.create_publisher(String, private(EVENTS), ANSWERS_QOS), ANSWER_WINDOW,
+            ANSWER_PATIENCE, lambda: self._stopping or not self.context.ok(),
+            self.get_logger().warning, self.get_logger().info)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, private(DIAGNOSTICS),
                                                       DIAGNOSTICS_QOS)
         self._state_out = Coalescer(self._param('publish_period'), self._publish_latched)
@@ -257,12 +303,15 @@ class PlannerNode(Node):
             self.create_subscription(
                 String, private(topic),
                 lambda raw, kind=kind, topic=topic: self._on_report(kind, topic, raw),
-                REPORT_QOS, raw=True)
+                REPORT_SUBSCRIPTION_QOS, raw=True)
         self.create_service(Trigger, private(GET_PLAN), self._on_get_plan)
         self.create_service(Trigger, private(UNDO), self._on_undo)
         self.create_service(Trigger, private(RESET), self._on_reset)
         self._diagnostics_timer = self.create_timer(self._param('diagnostics_period'),
                                                     self._publish_diagnostics)
+        # Triggered by the graph switch's loader thread: parameters are set on the
+        # executor, like every other change of them.
+        self._put_back_guard = self.create_guard_condition(self._put_graph_file_back)
 
     def _log_start(self) -> None:
         log = self.get_logger()
@@ -456,8 +505,7 @@ class PlannerNode(Node):
                     self._log_rejection(source, outcome)
                 elif outcome.action in _REPORT_ACTIONS:
                     self._counts.accepted += 1
-                self._events_pub.publish(
-                    String(data=dumps(event_document(outcome, revision, source))))
+                self._answers.publish(dumps(event_document(outcome, revision, source)))
 
     def _log_rejection(self, source: str, outcome: Outcome) -> None:
         second = int(time.monotonic())
@@ -476,8 +524,8 @@ class PlannerNode(Node):
     def _announce(self, outcome: Outcome, source: str) -> None:
         """An event the node sends of its own accord (a graph switch, a journal that
         failed): on ~/events like the answers, but no report is counted."""
-        self._events_pub.publish(String(data=dumps(event_document(
-            outcome, self._session.planner.revision, source))))
+        self._answers.publish(dumps(event_document(outcome, self._session.planner.revision,
+                                                   source)))
 
     def _tell_journal_error(self) -> None:
         """Say once, on the log and on ~/events, that the journal cannot be written: from
@@ -495,10 +543,14 @@ class PlannerNode(Node):
 
     def diagnostic_status(self) -> DiagnosticStatus:
         """The planner's health as one diagnostic status."""
-        with self._answer_lock:
-            counts = ReportCounts(self._counts.accepted, self._counts.rejected)
+        # Read without the answer lock: while the answers wait for a slow subscriber
+        # (answers.py), the counts may be one answer behind, and diagnostics go on.
+        counts = ReportCounts(self._counts.accepted, self._counts.rejected)
+        loading = self._switch.loading
         return planner_status(self.get_name(), self._session, self._loaded.path, counts,
-                              len(self._queue))
+                              len(self._queue), loading.path if loading else '',
+                              (self._answers.waits, self._answers.waited,
+                               self._answers.waiting))
 
     def _publish_diagnostics(self) -> None:
         with self._guarded('diagnostics'), self._lock:
@@ -524,7 +576,8 @@ class PlannerNode(Node):
         the worker thread would be most of its latency."""
         with self._queue_changed:
             # Not even then does it wait: the session may be busy in another thread.
-            inline = not self._queue and not self._applying \
+            # Nor may its answer wait for the subscribers on the executor's thread.
+            inline = not self._queue and not self._applying and self._answers.has_room \
                 and self._session.journal_file is None and self._lock.acquire(blocking=False)
             if inline:
                 self._applying = True
@@ -668,33 +721,38 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------------------------
     # parameters at run time
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Refuse a change before it is applied; a new graph_file is loaded here (it has no
-        side effects) and kept for `_apply_parameters`. Types, ranges and read-only were
-        checked by rclpy against the descriptors before this is called."""
-        staged = None
+        """Refuse a change before it is applied. A new graph_file gets only the checks that
+        cost nothing here (see graph_switch.py): it loads after the reply, off the
+        executor. Types, ranges and read-only were checked by rclpy against the
+        descriptors before this is called."""
         for parameter in parameters:
-            if parameter.name == 'graph_file':
-                try:
-                    staged = (parameter.value, load_task_graph(parameter.value))
-                except PlannerConfigError as err:
-                    reason = (f'graph_file {parameter.value!r} not loaded, keeping '
-                              f'{self._loaded.path}:\n{err}')
-                    self.get_logger().error(reason)
-                    return SetParametersResult(successful=False, reason=reason)
-                except Exception as err:  # noqa: B902 - a bug must not take the node down
-                    self.get_logger().error(traceback.format_exc())
-                    return SetParametersResult(successful=False,
-                                               reason=f'internal error: {err}')
-        self._staged = staged
+            if parameter.name != 'graph_file' or self._switch.putting_back(parameter.value):
+                continue
+            try:
+                refusal = self._switch.request(parameter.value, self._param('graph_file'))
+            except Exception as err:  # noqa: B902 - a bug must not take the node down
+                self.get_logger().error(traceback.format_exc())
+                return SetParametersResult(successful=False, reason=f'internal error: {err}')
+            if refusal is not None:
+                reason = (f'graph_file {parameter.value!r} refused, keeping '
+                          f'{self._loaded.path}: {refusal}')
+                self.get_logger().error(reason)
+                return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         names = {p.name: p for p in parameters}
+        if 'graph_file' in names:
+            request = self._switch.loading
+            if self._switch.putting_back(names['graph_file'].value):
+                self._switch.finished()
+            elif request is not None:
+                self.get_logger().info(f'graph_file: loading {request.path} off the '
+                                       f'executor; the node stays on {self._loaded.path} '
+                                       'until it is ready')
+                self._switch.start()
         with self._guarded('parameter change'), self._lock:
-            if 'graph_file' in names and self._staged is not None \
-                    and self._staged[0] == names['graph_file'].value:
-                self._switch_graph(self._staged[1])
-            elif 'publish_dot' in names:
+            if 'publish_dot' in names:
                 self._publish_dot()
             if 'publish_period' in names:
                 self._state_out.period = names['publish_period'].value
@@ -706,28 +764,71 @@ class PlannerNode(Node):
                 self.destroy_timer(self._diagnostics_timer)
                 self._diagnostics_timer = self.create_timer(
                     names['diagnostics_period'].value, self._publish_diagnostics)
-        self._staged = None
 
-    def _switch_graph(self, loaded: LoadedGraph) -> None:
-        """Start over on another graph (under the lock). The old session lets go of the
-        journal first, so the new one can judge it; the new planner counts revisions on
-        from the old one's, so a client ordering documents by revision never goes back."""
-        old = self._session
-        old.close()
-        self._session = self._open_session(loaded, first_revision=old.planner.revision + 1)
-        self._loaded = loaded
-        top = loaded.graph.top.scope
-        self.get_logger().info(f'switched graph: now {top} ({loaded.path})')
-        self._log_start()
-        self._publish_state(force=True)
-        self._announce(Outcome(True, GRAPH_SWITCHED, loaded.path, top,
-                               f'switched to graph {top} from {loaded.path}; starting '
-                               'over on it'), GRAPH_SWITCH_SOURCE)
-        self._tell_journal_error()
+    def _apply_switch(self, request: SwitchRequest, loaded: LoadedGraph,
+                      planner: Planner) -> None:
+        """The loader thread's end: switch to the loaded graph in one step, under the lock
+        (the journal has the switch before anything is published); the new planner counts
+        revisions on from the old one's, so a client ordering documents by revision never
+        goes back."""
+        outcome: Optional[Outcome] = None
+        with self._guarded('graph switch'), self._lock:
+            if self._session.closed:
+                return      # the node is stopping
+            outcome = self._session.switch_graph(loaded.graph, planner)
+            if outcome.accepted:
+                self._loaded = loaded
+                top = loaded.graph.top.scope
+                self.get_logger().info(f'switched graph: now {top} ({loaded.path}), loaded '
+                                       f'in {time.monotonic() - request.started:.1f} s')
+                self._log_graph_warnings(loaded.graph)
+                self._log_start()
+                self._publish_state(force=True)
+                self._announce(Outcome(True, GRAPH_SWITCHED, loaded.path, top,
+                                       f'switched to graph {top} from {loaded.path}; '
+                                       'starting over on it'), GRAPH_SWITCH_SOURCE)
+            self._tell_journal_error()
+        if outcome is not None and outcome.accepted:
+            self._switch.finished()
+            return
+        # The session refused it (its journal cannot be written), or a bug interrupted it
+        # before the switch: the node is on the old graph, so graph_file goes back.
+        self._switch.refused()
+        if outcome is None:
+            self._refuse_switch(request, ['internal error while switching; see the node '
+                                          'log'], RejectionCode.INTERNAL_ERROR)
+        else:
+            self._refuse_switch(request, [outcome.reason], outcome.code)
+
+    def _refuse_switch(self, request: SwitchRequest, problems: list[str],
+                       code: RejectionCode = RejectionCode.GRAPH_ERROR) -> None:
+        """A switch that failed: say so (the problems quote at most a token of a graph
+        file, nothing of any other file), then put graph_file back on the executor."""
+        reason = (f'graph_file {request.path} not loaded, keeping {self._loaded.path}:\n'
+                  + '\n'.join(problems))
+        with self._guarded('graph switch'), self._lock:
+            if self._session.closed:
+                return
+            self.get_logger().error(reason)
+            self._announce(Outcome.rejected(GRAPH_REFUSED, request.path, None,
+                                            Rejection(code, reason)), GRAPH_SWITCH_SOURCE)
+        self._put_back_guard.trigger()
+
+    def _put_graph_file_back(self) -> None:
+        """Executor: graph_file goes back to the graph the node is on (a refused switch)."""
+        request = self._switch.loading
+        if request is None:
+            return
+        with self._guarded('graph_file put back'):
+            self.set_parameters([Parameter('graph_file', value=request.previous)])
+        self._switch.finished()
 
     def destroy_node(self) -> None:
         """Stop the worker (reports still queued are dropped, unanswered, as they would be
         in the subscription's queue), close the journal, then the node."""
+        switch = getattr(self, '_switch', None)
+        if switch is not None:
+            switch.stop()       # a load under way is not waited for: it changes nothing
         worker = getattr(self, '_worker', None)
         if worker is not None:
             with self._queue_changed:
@@ -770,6 +871,11 @@ def main(args: Optional[list[str]] = None) -> int:
         for line in err.lines:
             logger.error(line)
         logger.fatal('not started: fix the problems above')
+        rclpy.try_shutdown()
+        return 1
+    except JournalLocked as err:
+        # The planner that holds the journal goes on untouched; this one never wrote it.
+        logger.fatal(f'not started: {err}')
         rclpy.try_shutdown()
         return 1
     except (Exception, KeyboardInterrupt) as err:  # noqa: B902
