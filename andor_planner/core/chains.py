@@ -242,15 +242,14 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
         for pos, n in enumerate(nodes):
             chain_of[n], pos_of[n] = chain, pos
         for c, p in zip(nodes, nodes[1:]):
-            node_slope, arc_slope = links[p]
+            node_slope, arc_fin = links[p]
             frame[p] = c
             for m, s in node_slope.items():
                 if s:
                     frame[m] = c
-            for a in blocks[p]:
-                if arc_slope[a]:
-                    frame[n_nodes + a] = c
-                    fin[a] = next(i for i in inputs[a] if i == c or node_slope.get(i))
+            for a, i in arc_fin.items():
+                frame[n_nodes + a] = c
+                fin[a] = i
             block_arcs[c] = tuple(blocks[p])
 
     links: dict[int, tuple[dict[int, int], dict[int, int]]] = {}
@@ -278,27 +277,35 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
 
     ext_plain: list[tuple[int, ...]] = []
     ext_chain: list[tuple[int, ...]] = []
-    relative_input = [chain_of[n] is not None and frame[n] >= 0 for n in range(n_nodes)]
+    relative_input = [False] * n_nodes
+    for chain in chains:
+        for n in chain.nodes[1:]:
+            relative_input[n] = True
     none: tuple[int, ...] = ()
     for a in range(n_arcs):
         ins = inputs[a]
         f = fin[a]
-        if f < 0:
-            for i in ins:
-                if relative_input[i]:
-                    break
-            else:                              # the common case: every input plain
-                ext_plain.append(ins)
-                ext_chain.append(none)
-                continue
-        others = [i for i in ins if i != f]
-        # Only a chain node can be added as a relative value from outside its block (a
-        # private relative to a spine is used by its block's arcs only, as their `fin`).
-        if (f >= 0 and len(others) != len(ins) - 1) or any(
-                frame[i] >= 0 and chain_of[i] is None for i in others):  # pragma: no cover
-            raise AssertionError('inconsistent chain decomposition')
-        ext_plain.append(tuple(i for i in others if not relative_input[i]))
-        ext_chain.append(tuple(i for i in others if relative_input[i]))
+        for i in ins:
+            if i == f or relative_input[i]:
+                break
+        else:                                  # the common case: every input plain
+            ext_plain.append(ins)
+            ext_chain.append(none)
+            continue
+        plain, chained, framed = [], [], 0
+        for i in ins:
+            if i == f:
+                framed += 1
+            elif relative_input[i]:
+                chained.append(i)
+            elif frame[i] >= 0:   # pragma: no cover - a private's value used outside
+                raise AssertionError('inconsistent chain decomposition')
+            else:
+                plain.append(i)
+        if f >= 0 and framed != 1:    # pragma: no cover - checked by _slopes
+            raise AssertionError('an arc uses its framed input twice')
+        ext_plain.append(tuple(plain))
+        ext_chain.append(tuple(chained))
     ext_users: dict[int, tuple[int, ...]] = {}
     for chain in chains:
         for pos, n in enumerate(chain.nodes):
@@ -313,21 +320,29 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
 def _slopes(c: int, p: int, mine: Sequence[int], producers: Sequence[tuple[int, ...]],
             inputs: Sequence[tuple[int, ...]]
             ) -> Optional[tuple[dict[int, int], dict[int, int]]]:
-    """How often each item of p's block depends on c (0 or 1), or None where an arc would
-    depend on it twice (the maps would not stay of the form min(x + alpha, beta))."""
+    """Which items of p's block depend on c: (private -> 0 or 1, arc -> the input through
+    which it depends on c, for the arcs that do), or None where an arc would depend on it
+    twice (the maps would not stay of the form min(x + alpha, beta))."""
     node_slope = {m: 0 for m in mine}
-    arc_slope: dict[int, int] = {}
+    arc_fin: dict[int, int] = {}
     for m in mine:        # a private's producers use no other private (one level)
         for a in producers[m]:
-            s = sum(1 for i in inputs[a] if i == c)
-            if s > 1:
-                return None
-            arc_slope[a] = s
-            if s:
+            through = -1
+            for i in inputs[a]:
+                if i == c:
+                    if through >= 0:
+                        return None
+                    through = i
+            if through >= 0:
+                arc_fin[a] = through
                 node_slope[m] = 1
     for a in producers[p]:
-        s = sum(1 if i == c else node_slope.get(i, 0) for i in inputs[a])
-        if s > 1:
-            return None
-        arc_slope[a] = s
-    return node_slope, arc_slope
+        through = -1
+        for i in inputs[a]:
+            if i == c or node_slope.get(i):
+                if through >= 0:
+                    return None
+                through = i
+        if through >= 0:
+            arc_fin[a] = through
+    return node_slope, arc_fin

@@ -172,21 +172,20 @@ class CostModel:
         tend to come before it."""
         n_nodes = self._n
         total = n_nodes + len(g.arcs)
+        dp_users, parent = self._dp_users, self._parent
         indegree = [len(p) for p in self._producers] + [len(i) for i in self.inputs]
         order = [ints[i] for i in range(total) if indegree[i] == 0]
-        k = 0
-        while k < len(order):
-            item = order[k]
-            k += 1
+        for item in order:           # (a list iterator also sees what is appended)
             if item < n_nodes:
-                for a in self._dp_users[item]:
-                    indegree[n_nodes + a] -= 1
-                    if indegree[n_nodes + a] == 0:
-                        order.append(ints[n_nodes + a])
+                for a in dp_users[item]:
+                    a += n_nodes
+                    indegree[a] -= 1
+                    if not indegree[a]:
+                        order.append(ints[a])
             else:
-                p = self._parent[item - n_nodes]
+                p = parent[item - n_nodes]
                 indegree[p] -= 1
-                if indegree[p] == 0:
+                if not indegree[p]:
                     order.append(p)
         if len(order) != total:  # pragma: no cover - the loader rejects cycles
             raise ValueError('the graph has a cycle')
