@@ -114,13 +114,16 @@ class PlannerNode(Node):
         ~/get_plan (plan document), ~/undo, ~/reset (event document).
     """
 
-    def __init__(self, *, report_queue_limit: int = REPORT_QUEUE_DEPTH, **kwargs):
+    def __init__(self, *, report_queue_limit: int = REPORT_QUEUE_DEPTH,
+                 freeze_long_lived: bool = False, **kwargs):
         """Declare parameters, load the graph and create the endpoints.
 
         Raises PlannerConfigError (and leaves nothing behind) when a parameter or file
         cannot be used. `report_queue_limit`: reports that may wait for the worker before
-        more are refused as overloaded. Other keyword arguments go to `rclpy.node.Node`
-        (context, parameter_overrides, ...).
+        more are refused as overloaded. `freeze_long_lived`: the node owns its process's
+        garbage collector (`main` says so): it freezes what a run loads, see
+        `_freeze_long_lived`; a node in someone else's process leaves it alone. Other
+        keyword arguments go to `rclpy.node.Node` (context, parameter_overrides, ...).
         """
         super().__init__(NODE_NAME, **kwargs)
         # Guards the session: callbacks of a multi-threaded executor and direct
@@ -142,6 +145,7 @@ class PlannerNode(Node):
         self._dot_wanted = False            # a ~/graph_dot subscriber appeared
         self._dot_period = 0.0
         self._dot_recheck_at = 0.0
+        self._manage_gc = freeze_long_lived
         self._frozen_session: Optional[Session] = None
         self._journal_error_told: Optional[str] = None
         self._rejections_second = 0
@@ -170,7 +174,8 @@ class PlannerNode(Node):
         self._log_start()
         self._publish_state(force=True)
         self._tell_journal_error()
-        self._freeze_long_lived()
+        if self._manage_gc:
+            self._freeze_long_lived()
         self._log_ready(started, loaded, opened)
         self._worker = threading.Thread(target=self._work, name='andor_planner reports',
                                         daemon=True)
@@ -230,22 +235,28 @@ class PlannerNode(Node):
         return session
 
     def _latched_publisher(self, topic: str) -> Publisher:
-        return self.create_publisher(String, private(topic), LATCHED_QOS)
+        return self._publisher(String, topic, LATCHED_QOS)
+
+    def _publisher(self, kind, topic: str, qos, **callbacks) -> Publisher:
+        """A publisher without rclpy's default event handlers: two per publisher, each a
+        waitable every executor cycle walks (a third of the node's wait set), for a warning
+        the subscriber's side logs as well (incompatible QoS or type)."""
+        return self.create_publisher(kind, private(topic), qos,
+                                     event_callbacks=PublisherEventCallbacks(
+                                         use_default_callbacks=False, **callbacks))
 
     def _create_endpoints(self) -> None:
         self._feasible_pub = self._latched_publisher(FEASIBLE)
-        self._delta_pub = self.create_publisher(String, private(FEASIBLE_DELTA), DELTA_QOS)
+        self._delta_pub = self._publisher(String, FEASIBLE_DELTA, DELTA_QOS)
         self._assignments_pub = self._latched_publisher(ASSIGNMENTS)
         # The DOT is built only for a subscriber: the publisher says when one appears.
-        self._dot_pub = self.create_publisher(
-            String, private(GRAPH_DOT), LATCHED_QOS,
-            event_callbacks=PublisherEventCallbacks(matched=self._on_dot_matched))
+        self._dot_pub = self._publisher(String, GRAPH_DOT, LATCHED_QOS,
+                                        matched=self._on_dot_matched)
         self._next_action_pubs = {agent: self._latched_publisher(next_action_topic(agent))
                                   for agent in self._agents.agents}
         self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
-        self._events_pub = self.create_publisher(String, private(EVENTS), EVENTS_QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, private(DIAGNOSTICS),
-                                                      DIAGNOSTICS_QOS)
+        self._events_pub = self._publisher(String, EVENTS, EVENTS_QOS)
+        self._diagnostics_pub = self._publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._state_out = Coalescer(self._param('publish_period'), self._publish_latched)
         self._dot_period = self._param('dot_period')
         self._dot_out = Coalescer(self._dot_period, self._publish_dot)
@@ -563,7 +574,7 @@ class PlannerNode(Node):
                     self._offer_dot()
                     self._dot_out.publish_if_due()
                     self._refresh_progress_if_due()
-                    if self._session is not self._frozen_session:
+                    if self._manage_gc and self._session is not self._frozen_session:
                         self._freeze_long_lived()       # a new run: the graph switched
             except Exception as err:  # noqa: B902 - a bug must cost one batch, not the node
                 if not self.context.ok():
@@ -764,7 +775,7 @@ def main(args: Optional[list[str]] = None) -> int:
         logger.fatal(f'not started: {err}')
         return EXIT_USAGE
     try:
-        node = PlannerNode()
+        node = PlannerNode(freeze_long_lived=True)
     except PlannerConfigError as err:
         for line in err.lines:
             logger.error(line)

@@ -8,7 +8,11 @@ plan without another report.
 from __future__ import annotations
 
 import json
+import signal
 import threading
+from typing import Iterator
+
+import pytest
 
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -25,7 +29,9 @@ from andor_planner.ros.interface import (DELTA_QOS, FEASIBLE, FEASIBLE_DELTA, GR
                                          LATCHED_QOS, planner_topic)
 from andor_planner.ros.share import default_graph_path
 
-from ros_harness import as_json, PLANNER, TIMEOUT
+from ros_harness import (as_json, entry_point, PLANNER, ros_environment, subprocess_domain,
+                         TIMEOUT, unique_namespace)
+from test_ros_processes import localhost_probe, Processes, stop
 
 
 class Follower(Node):
@@ -197,3 +203,40 @@ def test_with_progress_period_zero_every_document_of_a_big_graph_is_exact(ros, t
         first = next(d for d in watcher.documents if d['revision'] == revision)
         want = as_json(feasible_document(expected.planner))
         assert first == dict(want, revision=revision), 'an earlier plan\'s progress'
+
+
+@pytest.fixture
+def processes(tmp_path) -> Iterator[Processes]:
+    started = Processes(tmp_path)
+    yield started
+    started.close()
+
+
+def test_the_node_process_switches_graph_with_what_it_loaded_frozen(processes, tmp_path):
+    """As a user runs it, the node freezes the run it loaded out of the garbage collector;
+    a graph switch collects the old run first, and the new one is served like the first."""
+    domain, namespace = subprocess_domain(), unique_namespace('freeze')
+    other = write_table(str(tmp_path / 'other'), 3)
+    node = processes.start('planner_node', entry_point('planner_node') + [
+        '--ros-args', '-r', f'__ns:={namespace}'], ros_environment(tmp_path, domain))
+    with localhost_probe(domain, namespace) as probe:
+        probe.wait_connected()
+        assert probe.set_planner_parameter('graph_file', other).successful
+        expected = Session(load_graph(other))
+
+        def shows() -> bool:
+            return probe.feasible is not None and without_revision(probe.feasible) \
+                == without_revision(as_json(feasible_document(expected.planner)))
+        probe.wait_for(shows, 'the new graph')
+        for _ in range(3):
+            item, _ = cheapest(expected.planner.feasible())
+            payload = json.dumps({'name': item.name, 'graph': item.scope})
+            assert probe.send_and_wait_event(item.kind, payload)['accepted']
+            expected.submit(item.kind, payload)
+        probe.wait_for(shows, 'the state after three reports')
+    assert stop(node, signal.SIGINT) == 0, processes.stderr(node)
+    assert 'Traceback' not in processes.stderr(node)
+
+
+def without_revision(doc: dict) -> dict:
+    return {key: value for key, value in doc.items() if key != 'revision'}
