@@ -5,13 +5,14 @@ Usage (from the checkout, with the project's venv, after scripts/setup_venv.sh):
 
     .venv/bin/python benchmarks/bench_load.py                    # 100, 1000, 5000 reports/s, 30 s
     .venv/bin/python benchmarks/bench_load.py --rates 1000 --duration 10 --no-journal
+    .venv/bin/python benchmarks/bench_load.py --rates 1000,5000 --runs 3   # the targets
 
 Three processes per rate, all on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a
 ROS domain of the benchmark's own, logs in a temporary folder):
 
-* the node: the venv's ``planner_node`` on a generated hierarchical table (``--legs``), with
-  ``auto_solve_parents:=true`` and a fresh journal (fsync per accepted report) unless
-  ``--no-journal``;
+* the node: the venv's ``planner_node`` (or ``--node``) on a generated hierarchical table
+  (``--legs``), with ``auto_solve_parents:=true`` and a fresh journal (one fsync per batch
+  of reports) unless ``--no-journal``;
 * the publisher (this script with ``--publisher``): plays the table to its end again and
   again, paced at the target rate. A play is the top graph's leaves on ``~/solved_nodes``,
   then every hyper-arc of the cheapest solution on ``~/solved_hyperarcs``, then a
@@ -31,8 +32,13 @@ the node's answers per second, lost reports (sent without an event), reports ref
 the latency from sending an accepted report to receiving a ``~/feasible`` that includes it
 (median, p99, max; measured in the publisher, which listens to ``~/feasible`` only), and the
 ``~/get_plan`` round trips of the monitor during the load (median/max and the number of
-calls). At the 5000/s target the publisher sends as fast as the node lets it: it
-waits for ``~/feasible`` twice a play, so the sustained rate is the node's capacity.
+calls), the node's CPU time per report (all its threads, over the run), and what an
+fsync of the journal's disk takes just after the run (append a line, fsync: median and p99;
+a journaled report waits for one). At the 5000/s target the publisher sends as fast as the
+node lets it: it waits for ``~/feasible`` twice a play, so the sustained rate is the node's
+capacity. ``--runs N`` repeats everything N times and ends with a summary (the p99 of each
+run at each rate, and the capacity). Each rate runs on a ROS domain no other process shows
+itself on (two benchmarks on one domain would hear each other's planner).
 """
 from __future__ import annotations
 

@@ -52,8 +52,8 @@ class FeasibleWriter:
 
     def __init__(self, planner: PlannerView):
         self.planner = planner
-        # Per offered item (by identity: the view keeps one Item per node and arc for the
-        # run's lifetime): the JSON text before and after its cost, and the item.
+        # Per offered item, by identity: the JSON text before and after its cost, and the
+        # item itself (held, so no other object can take its id while the entry lives).
         self._known: dict[int, tuple[str, str, Item]] = {}
         self._cost_texts: dict[Optional[Number], str] = {}
         self._names: dict[str, str] = {}        # scope -> its JSON string
