@@ -168,14 +168,16 @@ class PlannerNode(Node):
         # the node idle): the next one waits for it, so reports keep their order.
         self._applying = False
         opened = time.monotonic()
+        if self._manage_gc:
+            # Before the first publication: its plan and texts would otherwise set off a
+            # full collection over everything just loaded (190 ms at 10 000 legs).
+            self._freeze_long_lived()
         self._create_endpoints()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._log_start()
         self._publish_state(force=True)
         self._tell_journal_error()
-        if self._manage_gc:
-            self._freeze_long_lived()
         self._log_ready(started, loaded, opened)
         self._worker = threading.Thread(target=self._work, name='andor_planner reports',
                                         daemon=True)
