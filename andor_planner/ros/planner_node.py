@@ -128,14 +128,17 @@ class PlannerNode(Node):
 
     def __init__(self, *, report_queue_limit: int = REPORT_QUEUE_DEPTH,
                  graph_loader: Callable[[str, bool], LoadedGraph] = load_task_graph,
-                 **kwargs):
+                 freeze_long_lived: bool = False, **kwargs):
         """Declare parameters, load the graph and create the endpoints.
 
         Raises PlannerConfigError (and leaves nothing behind) when a parameter or file
         cannot be used, JournalLocked when another planner holds the journal.
         `report_queue_limit`: reports that may wait for the worker before more are refused
         as overloaded. `graph_loader(graph_file, allow_lower_outside)` loads a graph_file
-        value, at start-up and for a run-time switch (on the switch's thread). Other
+        value, at start-up and for a run-time switch (on the switch's thread).
+        `freeze_long_lived`: the node owns its process's garbage collector (`main` says
+        so): it freezes what a run loads, see `_freeze_long_lived`; a node in someone
+        else's process leaves it alone. Other
         keyword arguments go to `rclpy.node.Node` (context, parameter_overrides, ...).
         """
         super().__init__(NODE_NAME, **kwargs)
@@ -158,6 +161,7 @@ class PlannerNode(Node):
         self._dot_wanted = False            # a ~/graph_dot subscriber appeared
         self._dot_period = 0.0
         self._dot_recheck_at = 0.0
+        self._manage_gc = freeze_long_lived
         self._frozen_session: Optional[Session] = None
         self._journal_error_told: Optional[str] = None
         self._rejections_second = 0
@@ -185,13 +189,16 @@ class PlannerNode(Node):
         # the node idle): the next one waits for it, so reports keep their order.
         self._applying = False
         opened = time.monotonic()
+        if self._manage_gc:
+            # Before the first publication: its plan and texts would otherwise set off a
+            # full collection over everything just loaded (190 ms at 10 000 legs).
+            self._freeze_long_lived()
         self._create_endpoints()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._log_start()
         self._publish_state(force=True)
         self._tell_journal_error()
-        self._freeze_long_lived()
         self._log_ready(started, loaded, opened)
         self._worker = threading.Thread(target=self._work, name='andor_planner reports',
                                         daemon=True)
@@ -274,25 +281,31 @@ class PlannerNode(Node):
             self.get_logger().warning(f'agents: "{key}" assigns no hyper-arc of this graph')
 
     def _latched_publisher(self, topic: str) -> Publisher:
-        return self.create_publisher(String, private(topic), LATCHED_QOS)
+        return self._publisher(String, topic, LATCHED_QOS)
+
+    def _publisher(self, kind, topic: str, qos, **callbacks) -> Publisher:
+        """A publisher without rclpy's default event handlers: two per publisher, each a
+        waitable every executor cycle walks (a third of the node's wait set), for a warning
+        the subscriber's side logs as well (incompatible QoS or type)."""
+        return self.create_publisher(kind, private(topic), qos,
+                                     event_callbacks=PublisherEventCallbacks(
+                                         use_default_callbacks=False, **callbacks))
 
     def _create_endpoints(self) -> None:
         self._feasible_pub = self._latched_publisher(FEASIBLE)
-        self._delta_pub = self.create_publisher(String, private(FEASIBLE_DELTA), DELTA_QOS)
+        self._delta_pub = self._publisher(String, FEASIBLE_DELTA, DELTA_QOS)
         self._assignments_pub = self._latched_publisher(ASSIGNMENTS)
         # The DOT is built only for a subscriber: the publisher says when one appears.
-        self._dot_pub = self.create_publisher(
-            String, private(GRAPH_DOT), LATCHED_QOS,
-            event_callbacks=PublisherEventCallbacks(matched=self._on_dot_matched))
+        self._dot_pub = self._publisher(String, GRAPH_DOT, LATCHED_QOS,
+                                        matched=self._on_dot_matched)
         self._next_action_pubs = {agent: self._latched_publisher(next_action_topic(agent))
                                   for agent in self._agents.agents}
         self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
         self._answers = AnswerChannel(
-            self.create_publisher(String, private(EVENTS), ANSWERS_QOS), ANSWER_WINDOW,
+            self._publisher(String, EVENTS, ANSWERS_QOS), ANSWER_WINDOW,
             ANSWER_PATIENCE, lambda: self._stopping or not self.context.ok(),
             self.get_logger().warning, self.get_logger().info)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, private(DIAGNOSTICS),
-                                                      DIAGNOSTICS_QOS)
+        self._diagnostics_pub = self._publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._state_out = Coalescer(self._param('publish_period'), self._publish_latched)
         self._dot_period = self._param('dot_period')
         self._dot_out = Coalescer(self._dot_period, self._publish_dot)
@@ -617,7 +630,7 @@ class PlannerNode(Node):
                     self._offer_dot()
                     self._dot_out.publish_if_due()
                     self._refresh_progress_if_due()
-                    if self._session is not self._frozen_session:
+                    if self._manage_gc and self._session is not self._frozen_session:
                         self._freeze_long_lived()       # a new run: the graph switched
             except Exception as err:  # noqa: B902 - a bug must cost one batch, not the node
                 if not self.context.ok():
@@ -866,7 +879,7 @@ def main(args: Optional[list[str]] = None) -> int:
         logger.fatal(f'not started: {err}')
         return EXIT_USAGE
     try:
-        node = PlannerNode()
+        node = PlannerNode(freeze_long_lived=True)
     except PlannerConfigError as err:
         for line in err.lines:
             logger.error(line)
