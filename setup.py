@@ -13,7 +13,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/graphs', glob('graphs/*.txt')),
-        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.xml')),
         # `ros2 run andor_planner <exe>` runs <prefix>/lib/andor_planner/<exe>. These small
         # wrappers make that true after `colcon build` and after a plain `pip install .`.
         ('lib/' + PACKAGE, glob('scripts/ros2_run/*')),

@@ -96,7 +96,7 @@ class AnswerChannel:
         self._unconfirmed = 0
 
     def _acknowledged(self) -> bool:
-        """Ask the subscribers where they are (a heartbeat: the writer's liveliness is
-        asserted by hand) and wait up to WAIT_SLICE for all of them to have everything."""
-        self._publisher.assert_liveliness()
+        """Wait up to WAIT_SLICE for every subscriber to have acknowledged everything.
+        Subscribers acknowledge when the writer's heartbeat asks them: every 50 ms with
+        the node's profiles (config/fastdds_node.xml), every 3 s by Fast DDS's default."""
         return self._publisher.wait_for_all_acked(Duration(seconds=WAIT_SLICE))

@@ -7,8 +7,7 @@ client); `planner_topic` builds the absolute name a client uses.
 """
 from __future__ import annotations
 
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 #: The planner node's default name (its private namespace is ``/andor_planner``).
 NODE_NAME = 'andor_planner'
@@ -50,9 +49,9 @@ EVENTS_QUEUE_DEPTH = REPORT_QUEUE_DEPTH
 #: sends more, it waits for them (see answers.py). Below the events' depth, so the writer
 #: never has to drop an answer a subscriber has not got (the tenth left is a margin).
 ANSWER_WINDOW = EVENTS_QUEUE_DEPTH * 9 // 10
-#: Seconds the node waits for a subscriber of ~/events that acknowledges nothing before
-#: it goes on without it (longer than Fast DDS's 3 s heartbeat period, after which a
-#: subscriber that had no room asks for what it missed).
+#: Seconds the node waits for a subscriber of ~/events that has not acknowledged its
+#: answers before it goes on without it (longer than Fast DDS's default heartbeat period,
+#: 3 s, in case the node's own profiles, config/fastdds_node.xml, are not in use).
 ANSWER_PATIENCE = 10.0
 
 #: Reliable, keep-last 1, transient_local: a subscriber that joins late gets the last state.
@@ -73,14 +72,6 @@ REPORT_SUBSCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
 EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
-#: The node's own writer of ~/events: EVENTS_QOS with liveliness asserted by hand, which
-#: lets the node send a heartbeat when it waits for its subscribers (answers.py), so they
-#: say at once what they have and what they missed instead of at Fast DDS's next periodic
-#: heartbeat (3 s). Compatible with any subscriber of EVENTS_QOS.
-ANSWERS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EVENTS_QUEUE_DEPTH,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE,
-                         liveliness=LivelinessPolicy.MANUAL_BY_TOPIC)
 DIAGNOSTICS_QOS = 10
 
 

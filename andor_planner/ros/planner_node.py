@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import os
 import sys
 import threading
 import time
@@ -41,10 +42,11 @@ from ..core.problems import ReportFormatError
 from ..core.session import Session
 from .answers import AnswerChannel
 from .coalescer import Coalescer
+from .dds_profiles import use_node_profiles
 from .diagnostics import planner_status, ReportCounts
 from .graph_switch import GraphSwitch, SwitchRequest
-from .interface import (ANSWER_PATIENCE, ANSWER_WINDOW, ANSWERS_QOS, ASSIGNMENTS,
-                        DIAGNOSTICS, DIAGNOSTICS_QOS, EVENTS, FEASIBLE, GET_PLAN, GRAPH_DOT,
+from .interface import (ANSWER_PATIENCE, ANSWER_WINDOW, ASSIGNMENTS, DIAGNOSTICS,
+                        DIAGNOSTICS_QOS, EVENTS, EVENTS_QOS, FEASIBLE, GET_PLAN, GRAPH_DOT,
                         LATCHED_QOS, next_action_topic, NODE_NAME, private,
                         REPORT_QUEUE_DEPTH, REPORT_SUBSCRIPTION_QOS, REPORT_TOPICS, RESET,
                         UNDO)
@@ -52,6 +54,7 @@ from .parameters import (load_agent_config, load_task_graph, LoadedGraph, PARAME
                          PlannerConfigError)
 from .process import (EXIT_USAGE, ignore_late_interrupts, init_ros, RosArgumentsError,
                       spin_until_shutdown)
+from .share import find_share_directory, ShareNotFoundError
 from .wire import message_excerpt, report_payload
 
 #: Rejections logged one by one in a second; beyond this they are counted (all are on
@@ -247,7 +250,7 @@ class PlannerNode(Node):
                                   for agent in self._agents.agents}
         self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
         self._answers = AnswerChannel(
-            self.create_publisher(String, private(EVENTS), ANSWERS_QOS), ANSWER_WINDOW,
+            self.create_publisher(String, private(EVENTS), EVENTS_QOS), ANSWER_WINDOW,
             ANSWER_PATIENCE, lambda: self._stopping or not self.context.ok(),
             self.get_logger().warning, self.get_logger().info)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, private(DIAGNOSTICS),
@@ -665,10 +668,17 @@ def main(args: Optional[list[str]] = None) -> int:
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     logger = rclpy.logging.get_logger(NODE_NAME)
     try:
+        config = os.path.join(find_share_directory().path, 'config')
+    except ShareNotFoundError:
+        config = None
+    untuned = use_node_profiles(config)
+    try:
         init_ros(sys.argv if args is None else args)
     except RosArgumentsError as err:
         logger.fatal(f'not started: {err}')
         return EXIT_USAGE
+    if untuned:
+        logger.info(untuned)
     try:
         node = PlannerNode()
     except PlannerConfigError as err:

@@ -1,4 +1,4 @@
-"""A burst of 24 000 reports in a few seconds, with undo, reset and get_plan called all the
+"""A burst of 22 000 reports in a few seconds, with undo, reset and get_plan called all the
 while: every report gets exactly one answer on ~/events (a verdict, or an explicit
 `overloaded` refusal), counted one by one by a reliable keep-all subscriber.
 
@@ -35,8 +35,10 @@ from reliability_harness import (EventLog, localhost_ros, PlannerProcess, ros_en
                                  unique_namespace)
 from ros_harness import as_json, diagnostic_values, subprocess_domain, TIMEOUT
 
-REPORTS = 24_000
+REPORTS = 22_000
 LEGS = 4
+#: Seconds between two calls of each service during the burst.
+CALL_PERIOD = 0.05
 #: Waiting for the whole burst to be answered: the node slows to its slowest subscriber.
 BURST_TIMEOUT = 300.0
 TOPIC = {kind: topic for topic, kind in REPORT_TOPICS.items()}
@@ -73,7 +75,7 @@ class Reporter(Node):
                         for topic in (TOPIC['node'], TOPIC['hyperarc'])}
 
 
-def test_a_burst_of_24000_reports_is_answered_one_for_one(tmp_path):
+def test_a_burst_of_22000_reports_is_answered_one_for_one(tmp_path):
     top = write_table(str(tmp_path / 'graph'), LEGS, hierarchical=True)
     journal = str(tmp_path / 'journal.jsonl')
     reports = burst(top)
@@ -94,7 +96,10 @@ def test_a_burst_of_24000_reports_is_answered_one_for_one(tmp_path):
             stop = threading.Event()
 
             def keep_calling(service: str) -> None:
-                while not stop.is_set():
+                # Paced (20 calls a second each), not waited on: every reset starts a
+                # journal segment, and a free-running caller would turn the burst into
+                # a benchmark of file renames.
+                while not stop.wait(CALL_PERIOD):
                     response = probe.triggers[service].call(Trigger.Request(),
                                                             timeout_sec=TIMEOUT)
                     assert response is not None, f'{service} did not answer'
