@@ -437,6 +437,22 @@ class JournalContents:
                 return first + index + 1
         return first
 
+    @property
+    def run_unavailable(self) -> dict[str, str]:
+        """The agents away when the replayed run starts: the segment's, changed by the
+        availability entries before the last graph switch (those after it are replayed;
+        availability outlives a switch)."""
+        away = {} if self.header is None else dict(self.header.unavailable)
+        last_switch = max((i for i, e in enumerate(self.entries) if isinstance(e, GraphEntry)),
+                          default=-1)
+        for entry in self.entries[:last_switch + 1]:
+            if isinstance(entry, AvailabilityEntry):
+                if entry.available:
+                    away.pop(entry.agent, None)
+                else:
+                    away[entry.agent] = entry.reason
+        return away
+
     def mismatch(self, graph: GraphRef, options: PlannerOptions) -> Optional[str]:
         """Why this journal cannot be replayed on `graph` with `options`, or None: the one
         compatibility check, used by a session's resume and by ``andor replay``."""

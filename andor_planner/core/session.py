@@ -321,7 +321,7 @@ class Session:
         header = contents.header
         # The run goes on counting where it was, with the agents away that were away.
         self.planner = self.planner_for(self.graph, contents.run_first_revision,
-                                        dict(header.unavailable))
+                                        contents.run_unavailable)
         self._started_with, self._segment = header.started_with, header.segment
         changed = header.agents and agents_difference(header.agents, self.planner.agents)
         if changed:

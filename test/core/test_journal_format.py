@@ -156,3 +156,19 @@ def test_unknown_and_mistyped_entries_are_skipped_with_a_bounded_reason(tmp_path
     expected = Planner(graph)
     expected.report(NODE, 'Plate_initPose')
     assert snapshot(planner) == snapshot(expected)
+
+
+def test_failures_absences_and_the_first_revision_go_both_ways_and_outlive_a_switch():
+    from andor_planner.core.journal import AvailabilityEntry, FailureEntry
+    for entry in (FailureEntry('h2', 'TableAssembly:h1:ConnectLegPlate', 'robot', 'slipped'),
+                  AvailabilityEntry('human', False, 'on a call')):
+        assert decode_entry(json.loads(encode_entry(entry)), 4) == entry
+    head = header(first_revision=41, unavailable=(('left', 'battery'),))
+    assert decode_header(json.loads(encode_header(head)), 'x') == head
+    # A switch whose new segment was never started: the absences before it still hold,
+    # and the run goes on counting from the segment's first revision.
+    contents = _contents(head, AvailabilityEntry('human', False, 'lunch'),
+                         AvailabilityEntry('left', True), GraphEntry(TWO),
+                         ReportEntry(NODE, 'x', None))
+    assert contents.run_unavailable == {'human': 'lunch'}
+    assert contents.run_first_revision == 41 + 3

@@ -25,6 +25,7 @@ from std_srvs.srv import Trigger
 
 from andor_planner.core.documents import (assignments_document, dumps, event_document,
                                           feasible_document, plan_document, scoped_name)
+from andor_planner.core.outcomes import excerpt
 from andor_planner.core.session import Session
 from andor_planner.ros.interface import (ASSIGNMENTS, DEFAULT_PLANNER, DIAGNOSTICS, EVENTS,
                                          FEASIBLE, GET_PLAN, GRAPH_DOT, LATCHED_QOS,
@@ -37,6 +38,21 @@ TIMEOUT = 20.0
 PLANNER = DEFAULT_PLANNER
 #: The topic each report kind is sent on (the `source` of its events).
 SOURCE = {kind: topic for topic, kind in REPORT_TOPICS.items()}
+
+
+def _reported_name(payload: str) -> Optional[str]:
+    """The item name a single-item report payload names (None: a list, or not readable,
+    whose answer is named by the start of its text or by its first item)."""
+    text = payload.strip()
+    if not text or text[0] not in '[{"':
+        return text or None
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return None
+    if isinstance(value, dict) and isinstance(value.get('name'), str):
+        return value['name']
+    return value if isinstance(value, str) else None
 
 
 def assert_code(event: dict, *codes: str) -> None:
@@ -199,13 +215,16 @@ class Probe(Node):
 
     def send_and_wait_event(self, kind: str, payload: str) -> dict:
         """Send one single-item report and return the event the planner answered with (the
-        first after it from that topic: the node's own events, a graph switch or a failed
-        journal, may come in between)."""
+        first after it from that topic that names the same item: the node's own events, a
+        graph switch or a failed journal, may come in between, and so may the late answers
+        to other clients' reports on the same topic)."""
         before = len(self.events)
+        name = _reported_name(payload)
         self.send(kind, payload)
 
         def answers() -> list[dict]:
-            return [e for e in self.events[before:] if e['source'] == SOURCE[kind]]
+            return [e for e in self.events[before:] if e['source'] == SOURCE[kind]
+                    and (name is None or e.get('name') in (name, excerpt(payload)))]
         self.wait_for(lambda: answers(), f'the event for {payload!r}')
         return answers()[0]
 
