@@ -12,8 +12,12 @@ Costs are a dynamic programme over the AND/OR DAG (never an enumeration of solut
 
 Regrets are relative to the root on purpose: solving a step of the best solution lowers the
 root's cost, and with absolute values every item of the graph would change; relative to the
-root almost nothing does. After a change only the items whose values change are recomputed:
-upwards (by topological rank) for ``below``, then downwards for the regrets.
+root almost nothing does. ``below`` has the mirror problem on chain-shaped graphs (solving a
+step changes it for every node above), so it is kept relative too: along chains of nodes,
+each item's ``below`` is a map of a lower node's (see `chains`), and only chain nodes' values
+are composed, in a segment tree, when asked for. After a change only the items whose values
+change are recomputed: upwards (by topological rank) for ``below``, then downwards for the
+regrets.
 
 The same two formulas (`node_value`, `arc_value`) give the static best cost of a single
 graph file, which the loader compares with the cost a refining arc states.

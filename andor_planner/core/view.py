@@ -258,7 +258,8 @@ class PlannerView:
                   self._node_items, costs.regret, state.node_offered),
                  (state.offered_arcs, state.toggled_arcs, costs.touched_arcs,
                   self._arc_items, costs.arc_regret, state.arc_offered))
-        rebuild = root != self._offers_root or self._offers_root is None
+        # A new remaining cost changes every offer's cost: then rebuild, else patch.
+        rebuild = self._offers_root is None or root != self._offers_root
         for k, (offered, toggled, touched, items, regret, on) in enumerate(kinds):
             ids, offers = self._offer_ids[k], self._offers[k]
             if not rebuild and len(toggled) + len(touched) < len(offered) // 4 + 8:
