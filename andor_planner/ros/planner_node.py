@@ -445,9 +445,9 @@ class PlannerNode(Node):
 
     def _freeze_long_lived(self) -> None:
         """Move the loaded graph and planner out of the garbage collector's sight: they live
-        as long as the run, and at 10 000 legs each full collection would walk millions of
-        objects again (tens of milliseconds in the middle of a report). A graph switch
-        collects the old run's first (the worker calls this again then)."""
+        as long as the run, and at 10 000 legs each full collection would walk their
+        250 000 objects again (190 ms, in the middle of a report). A graph switch collects
+        the old run's first (the worker calls this again then)."""
         if self._frozen_session is not None:
             gc.unfreeze()
             self._frozen_session = None
