@@ -23,11 +23,11 @@ def use_node_profiles(config_folder: Optional[str]) -> Optional[str]:
     """Before ROS starts: make the process's DDS entities take the node's profiles.
     Returns what to log when it does not: the user's own profiles file is kept as it is,
     and without the file Fast DDS's defaults stay."""
-    if os.environ.get(PROFILES_VARIABLE):
+    path = os.path.join(config_folder or '', NODE_PROFILES)
+    if os.environ.get(PROFILES_VARIABLE) not in (None, '', path):
         return (f'{PROFILES_VARIABLE} is set: its Fast DDS profiles are used as they are, '
                 f'not the node\'s {NODE_PROFILES} (heartbeats every 50 ms, 10 000 reports '
                 'waiting in DDS)')
-    path = os.path.join(config_folder or '', NODE_PROFILES)
     if config_folder is None or not os.path.isfile(path):
         return (f'{NODE_PROFILES} not found: Fast DDS heartbeats every 3 s, so the answers '
                 'may wait that long for acknowledgements')

@@ -15,7 +15,7 @@ def shipped_config() -> str:
 
 
 def test_the_node_takes_its_profiles_when_none_are_set(monkeypatch):
-    monkeypatch.delenv(PROFILES_VARIABLE, raising=False)
+    monkeypatch.setenv(PROFILES_VARIABLE, '')      # unset; restored after the test
     assert use_node_profiles(shipped_config()) is None
     path = os.environ[PROFILES_VARIABLE]
     assert path == os.path.join(shipped_config(), NODE_PROFILES)
@@ -25,6 +25,8 @@ def test_the_node_takes_its_profiles_when_none_are_set(monkeypatch):
         ('0', '50000000')
     limits = root.find('p:data_reader/p:topic/p:resourceLimitsQos', NS)
     assert limits.find('p:max_samples', NS).text == '10000'
+    # Already ours (a node started by another): nothing to say.
+    assert use_node_profiles(shipped_config()) is None
 
 
 def test_profiles_of_the_user_are_kept(monkeypatch, tmp_path):
@@ -36,7 +38,7 @@ def test_profiles_of_the_user_are_kept(monkeypatch, tmp_path):
 
 
 def test_without_the_file_fast_dds_defaults_stay(monkeypatch, tmp_path):
-    monkeypatch.delenv(PROFILES_VARIABLE, raising=False)
+    monkeypatch.setenv(PROFILES_VARIABLE, '')
     said = use_node_profiles(str(tmp_path))
-    assert PROFILES_VARIABLE not in os.environ
+    assert os.environ[PROFILES_VARIABLE] == ''
     assert said and 'not found' in said
