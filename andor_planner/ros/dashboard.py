@@ -347,8 +347,23 @@ def _server_settings(node: DashboardNode) -> dict:
             'fold_inactive': node.get_parameter('fold_inactive').value}
 
 
+USAGE = """usage: dashboard [--ros-args -p planner:=/andor_planner -p host:=127.0.0.1 -p port:=8080
+                           -p token:=SECRET ...]
+
+A web page for a running planner: the task as a picture with its plan, progress and events
+(http://HOST:PORT/), and a console per agent (http://HOST:PORT/agent/NAME) with Done, Can't
+do it and Undo. Parameters: planner (the planner node's name), host (127.0.0.1; another
+address requires a token for anything that changes state), port (8080), token, layout,
+fold_inactive, max_picture_items. See docs/dashboard.md."""
+
+
 def main(args: Optional[list[str]] = None) -> int:
     """Run the dashboard until SIGINT/SIGTERM; exit 1 when it cannot serve."""
+    argv = sys.argv[1:] if args is None else list(args)[1:]
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    if '-h' in own or '--help' in own:
+        print(USAGE)
+        return 0
     logger = rclpy.logging.get_logger(NODE_NAME)
     try:
         from ..web.server import DashboardServer
