@@ -438,13 +438,19 @@ def main(argv: Optional[list[str]] = None) -> int:
     if args.publisher:
         return run_publisher(args)
     runs: list[list[dict]] = []
+    failed: list[str] = []
     rates = [int(r) for r in args.rates.split(',')]
     with tempfile.TemporaryDirectory(prefix='andor_bench_load_') as folder:
         for run in range(args.runs):
             runs.append([])
             for i, rate in enumerate(rates):
                 domain = free_domain() if args.domain is None else args.domain + i
-                runs[-1].append(run_rate(args, rate, domain, folder))
+                try:
+                    runs[-1].append(run_rate(args, rate, domain, folder))
+                except SystemExit as failure:      # this rate failed: say so, go on
+                    failed.append(f'run {run + 1}, {rate}/s: {failure}')
+                    print(f'{rate:>9} FAILED: {failure}', flush=True)
+                    continue
                 if not args.json:
                     print_row(runs[-1][-1], header=run == 0 and i == 0,
                               journal=args.journal)
@@ -452,8 +458,10 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(json.dumps(runs if args.runs > 1 else runs[0], indent=1))
     elif args.runs > 1 or len(rates) > 1:
         print_summary(runs)
-    return 0 if all(r['lost'] == 0 and r['in_order'] and r['final_state_ok']
-                    for run in runs for r in run) else 1
+    for failure in failed:
+        print(f'FAILED: {failure}')
+    return 0 if not failed and all(r['lost'] == 0 and r['in_order'] and r['final_state_ok']
+                                   for run in runs for r in run) else 1
 
 
 def print_row(r: dict, header: bool, journal: bool) -> None:
@@ -480,11 +488,13 @@ def print_summary(runs: list[list[dict]]) -> None:
     """The figures the targets are about, over all runs: p99 at each rate, and the
     capacity (the most sustained at a target the node could not keep up with; else the
     most the node's CPU time per report allows)."""
-    for rate in [r['rate'] for r in runs[0]]:
+    for rate in sorted({r['rate'] for run in runs for r in run}):
         at = [r for run in runs for r in run if r['rate'] == rate]
         p99 = ', '.join(f'{r["latency_ms"]["p99"]:.1f}' for r in at if r['latency_ms'])
         sustained = ', '.join(f'{r["sent_per_s"]:.0f}' for r in at)
         print(f'{rate}/s target: sustained {sustained}; p99 {p99} ms')
+    if not any(runs):
+        return
     best = max((r for run in runs for r in run), key=lambda r: r['sent_per_s'])
     cpu = statistics.median(r['node_cpu_ms_per_report'] for run in runs for r in run)
     print(f'capacity: {best["sent_per_s"]:.0f} reports/s sustained at the {best["rate"]}/s '

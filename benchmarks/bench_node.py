@@ -34,6 +34,7 @@ documents, the plan and the DOT, each with its time and the RSS after it.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import re
@@ -463,6 +464,7 @@ def run_phases(case: str) -> list[dict]:
         phase('load graph')
     session = Session(loaded.graph)
     phase('session (planner state)')
+    gc.freeze()     # as the node does here: no full collection over the run in what follows
     session.planner.feasible()
     phase('feasible()')
     session.planner.plan()
