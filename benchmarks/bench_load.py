@@ -71,13 +71,12 @@ from andor_planner.core.graph import load_graph  # noqa: E402
 from andor_planner.core.planner import HYPERARC, NODE  # noqa: E402
 from andor_planner.core.session import Session  # noqa: E402
 from andor_planner.core.outcomes import RejectionCode  # noqa: E402
-from andor_planner.ros.interface import (DEFAULT_PLANNER, EVENTS, FEASIBLE,  # noqa: E402
+from andor_planner.ros.interface import (EVENTS, FEASIBLE, NODE_NAME,  # noqa: E402
                                          GET_PLAN, LATCHED_QOS, planner_topic, REPORT_QOS,
                                          REPORT_TOPICS, RESET)
 from andor_planner.ros.planner_node import GIL_SWITCH_INTERVAL  # noqa: E402
 from bench_node import cpu_seconds, free_domain  # noqa: E402 - beside this file
 
-PLANNER = DEFAULT_PLANNER
 TOPIC = {kind: topic for topic, kind in REPORT_TOPICS.items()}
 TIMEOUT = 30.0
 
@@ -134,15 +133,15 @@ class Play:
 class LoadPublisher(Node):
     """Sends the plays at a steady rate; waits on ~/feasible only where order needs it."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, planner: str, **kwargs):
         super().__init__('load_publisher', **kwargs)
-        self.pubs = {kind: self.create_publisher(String, planner_topic(PLANNER, topic), REPORT_QOS)
+        self.pubs = {kind: self.create_publisher(String, planner_topic(planner, topic), REPORT_QOS)
                      for kind, topic in TOPIC.items()}
-        self.reset = self.create_client(Trigger, planner_topic(PLANNER, RESET))
+        self.reset = self.create_client(Trigger, planner_topic(planner, RESET))
         self.revision = 0
         self.received: list[tuple[float, int]] = []     # (time, revision) of ~/feasible
         self.changed = threading.Condition()
-        self.create_subscription(String, planner_topic(PLANNER, FEASIBLE), self._on_feasible,
+        self.create_subscription(String, planner_topic(planner, FEASIBLE), self._on_feasible,
                                  LATCHED_QOS)
 
     def _on_feasible(self, msg: String) -> None:
@@ -176,7 +175,7 @@ def run_publisher(args) -> int:
     play = Play(args.graph, args.reject_every)
     context = Context()
     rclpy.init(context=context, domain_id=args.domain)
-    node = LoadPublisher(context=context)
+    node = LoadPublisher(args.planner, context=context)
     spinner = Spinner(node, context)
     node.wait_connected()
     revision = node.revision
@@ -225,17 +224,17 @@ def run_publisher(args) -> int:
 class Monitor(Node):
     """Records what the planner node says, with the time it arrives."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, planner: str, **kwargs):
         super().__init__('load_monitor', **kwargs)
         self.events: list[tuple[float, str]] = []
         self.feasible: list[tuple[float, int]] = []
         self.last_feasible: Optional[str] = None
         self.changed = threading.Condition()
-        self.create_subscription(String, planner_topic(PLANNER, EVENTS), self._on_event,
+        self.create_subscription(String, planner_topic(planner, EVENTS), self._on_event,
                                  REPORT_QOS)
-        self.create_subscription(String, planner_topic(PLANNER, FEASIBLE), self._on_feasible,
+        self.create_subscription(String, planner_topic(planner, FEASIBLE), self._on_feasible,
                                  LATCHED_QOS)
-        self.get_plan = self.create_client(Trigger, planner_topic(PLANNER, GET_PLAN))
+        self.get_plan = self.create_client(Trigger, planner_topic(planner, GET_PLAN))
 
     def _on_event(self, msg: String) -> None:
         # Decoded after the run: the monitor must keep up with the node.
@@ -284,7 +283,12 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
                **ROS_ENV)
     top = write_table(os.path.join(folder, 'graph'), args.legs, hierarchical=True)
     journal = os.path.join(folder, f'journal-{rate}.jsonl')
-    node_command = args.node.split() + ['--ros-args', '-p', f'graph_file:={top}',
+    # A namespace of this run's own: a planner another run left on the same domain (its
+    # discovery can take longer than free_domain listens) is then no planner of ours.
+    namespace = f'/bench_load_{os.getpid()}_{domain}'
+    planner_name = f'{namespace}/{NODE_NAME}'
+    node_command = args.node.split() + ['--ros-args', '-r', f'__ns:={namespace}',
+                                        '-p', f'graph_file:={top}',
                                         '-p', 'auto_solve_parents:=true']
     if args.journal:
         node_command += ['-p', f'journal_file:={journal}']
@@ -295,7 +299,7 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
                                stderr=node_log, start_new_session=True)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
-    monitor = Monitor(context=context)
+    monitor = Monitor(planner_name, context=context)
     spinner = Spinner(monitor, context)
     publisher = None
     try:
@@ -303,7 +307,7 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
                 and monitor.get_plan.wait_for_service(timeout_sec=TIMEOUT)):
             raise SystemExit('monitor: the planner node did not come up')
         deadline = time.monotonic() + TIMEOUT
-        while monitor.count_publishers(planner_topic(PLANNER, EVENTS)) == 0:
+        while monitor.count_publishers(planner_topic(planner_name, EVENTS)) == 0:
             if time.monotonic() > deadline:
                 raise SystemExit('monitor: no ~/events publisher')
             time.sleep(0.05)
@@ -312,7 +316,8 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
         publisher = subprocess.Popen(
             [sys.executable, os.path.abspath(__file__), '--publisher', '--graph', top,
              '--rate', str(rate), '--duration', str(args.duration), '--log', log,
-             '--domain', str(domain), '--reject-every', str(args.reject_every)],
+             '--domain', str(domain), '--reject-every', str(args.reject_every),
+             '--planner', planner_name],
             env=env, start_new_session=True)
         plan_times: list[float] = []
         plan_failures = 0
@@ -325,7 +330,11 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
                 plan_times.append(time.monotonic() - before)
             time.sleep(0.1)
         if publisher.returncode != 0:
-            raise SystemExit(f'the publisher failed (exit code {publisher.returncode})')
+            node_log.seek(0)
+            tail = ''.join(node_log.readlines()[-15:])
+            last = '\n'.join(data for _, data in monitor.events[-5:])
+            raise SystemExit(f'the publisher failed (exit code {publisher.returncode}); the '
+                             f'node\'s log ends with:\n{tail}\nthe last events:\n{last}')
         with open(log, encoding='utf-8') as stream:
             record = json.load(stream)
         sent = record['sent']
@@ -428,6 +437,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--graph', help=argparse.SUPPRESS)
     parser.add_argument('--rate', type=float, help=argparse.SUPPRESS)
     parser.add_argument('--log', help=argparse.SUPPRESS)
+    parser.add_argument('--planner', help=argparse.SUPPRESS)
     parser.add_argument('--domain', type=int, default=None,
                         help='the ROS domain (default: for each rate, one no other process '
                         'uses)')

@@ -53,9 +53,11 @@ os.environ.update(ROS_ENV)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 TIMEOUT = 120.0
-#: Where the echo listens and answers (not the planner's namespace).
-FLOOR_REQUEST = '/andor_bench_floor/request'
-FLOOR_REPLY = '/andor_bench_floor/reply'
+#: This run's own namespace: a planner (or echo) another run left on the same domain is then
+#: none of ours. The echo listens and answers beside the planner.
+NAMESPACE = f'/bench_node_{os.getpid()}'
+FLOOR_REQUEST = 'floor_request'
+FLOOR_REPLY = 'floor_reply'
 _REVISION = re.compile(rb'"revision":(\d+)')
 #: The node's own account of its start-up (planner_node logs it once ready).
 _READY = re.compile(r'ready: first state published ([\d.]+) s after the node was created '
@@ -154,7 +156,7 @@ def run_echo(args) -> int:
     from andor_planner.ros.interface import LATCHED_QOS, REPORT_QOS
 
     rclpy.init(domain_id=args.domain)
-    node = Node('andor_bench_echo')
+    node = Node('andor_bench_echo', namespace=args.namespace)
     reply = node.create_publisher(String, FLOOR_REPLY, LATCHED_QOS)
     filler = ['']
 
@@ -177,8 +179,9 @@ def run_echo(args) -> int:
 
 # --------------------------------------------------------------------------------------
 # the client (this process)
-def make_client(context, planner: str):
-    """The benchmark's client node (built here: rclpy is imported only when needed)."""
+def make_client(context, namespace: str):
+    """The benchmark's client node in `namespace`, beside the planner and the echo (built
+    here: rclpy is imported only when needed)."""
     from rclpy.node import Node
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
@@ -189,7 +192,8 @@ def make_client(context, planner: str):
         """Sends reports and floor requests; records arrivals, undecoded."""
 
         def __init__(self):
-            super().__init__('andor_bench_client', context=context)
+            super().__init__('andor_bench_client', namespace=namespace, context=context)
+            planner = f'{namespace}/{interface.NODE_NAME}'
             topic = lambda name: interface.planner_topic(planner, name)  # noqa: E731
             self.reports = {kind: self.create_publisher(String, topic(name),
                                                         interface.REPORT_QOS)
@@ -283,7 +287,8 @@ def run_case(case: str, args, client, env: dict, folder: str) -> dict:
 
     top = graph_file(case, folder)
     reports, solved = play(top, args.reports)
-    command = args.node.split() + ['--ros-args', '-p', f'graph_file:={top}']
+    command = args.node.split() + ['--ros-args', '-r', f'__ns:={args.namespace}',
+                                   '-p', f'graph_file:={top}']
     for parameter in args.param:
         command += ['-p', parameter]
     log = open(os.path.join(folder, f'node-{case}.log'), 'w+', encoding='utf-8')
@@ -373,18 +378,16 @@ def run_all(args) -> list[dict]:
     import rclpy
     from rclpy.context import Context
 
-    from andor_planner.ros.interface import DEFAULT_PLANNER
-
     results = []
     with tempfile.TemporaryDirectory(prefix='andor_bench_node_') as folder:
         env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain),
                    ROS_LOG_DIR=os.path.join(folder, 'log'), **ROS_ENV)
         echo = subprocess.Popen([sys.executable, os.path.abspath(__file__), '--echo',
-                                 '--domain', str(args.domain)], env=env,
-                                start_new_session=True)
+                                 '--domain', str(args.domain), '--namespace', args.namespace],
+                                env=env, start_new_session=True)
         context = Context()
         rclpy.init(context=context, domain_id=args.domain)
-        client = make_client(context, DEFAULT_PLANNER)
+        client = make_client(context, args.namespace)
         halt = spin_in_background(client, context)
         try:
             deadline = time.monotonic() + TIMEOUT
@@ -500,6 +503,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--phases', metavar='GRAPH', help='start-up piece by piece instead')
     parser.add_argument('--json', action='store_true', help='one JSON object per line')
     parser.add_argument('--echo', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--namespace', default=NAMESPACE, help=argparse.SUPPRESS)
     parser.add_argument('--domain', type=int, default=None,
                         help='the ROS domain (default: one no other process uses)')
     args = parser.parse_args(argv)
