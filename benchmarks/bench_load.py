@@ -43,6 +43,7 @@ itself on (two benchmarks on one domain would hear each other's planner).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import signal
@@ -79,6 +80,7 @@ from bench_node import cpu_seconds, free_domain  # noqa: E402 - beside this file
 
 TOPIC = {kind: topic for topic, kind in REPORT_TOPICS.items()}
 TIMEOUT = 30.0
+_RUN_NUMBERS = itertools.count(1)
 
 
 class Spinner:
@@ -282,7 +284,10 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_LOG_DIR=os.path.join(folder, 'log'),
                **ROS_ENV)
     top = write_table(os.path.join(folder, 'graph'), args.legs, hierarchical=True)
-    journal = os.path.join(folder, f'journal-{rate}.jsonl')
+    # A fresh journal each time: one left by an earlier run at this rate would be replayed,
+    # and the node would resume that run's end state.
+    number = next(_RUN_NUMBERS)
+    journal = os.path.join(folder, f'journal-{number}-{rate}.jsonl')
     # A namespace of this run's own: a planner another run left on the same domain (its
     # discovery can take longer than free_domain listens) is then no planner of ours.
     namespace = f'/bench_load_{os.getpid()}_{domain}'
@@ -294,7 +299,7 @@ def run_rate(args, rate: int, domain: int, folder: str) -> dict:
         node_command += ['-p', f'journal_file:={journal}']
     for parameter in args.param:
         node_command += ['-p', parameter]
-    node_log = open(os.path.join(folder, f'node-{rate}.log'), 'w+', encoding='utf-8')
+    node_log = open(os.path.join(folder, f'node-{number}-{rate}.log'), 'w+', encoding='utf-8')
     planner = subprocess.Popen(node_command, env=env, stdout=subprocess.DEVNULL,
                                stderr=node_log, start_new_session=True)
     context = Context()
