@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Iterable, Optional
 
+from .core.costs import format_cost
+
 #: Rows of the feasible set and of the event log shown before "... and N more".
 SHOWN_FEASIBLE = 12
 SHOWN_EVENTS = 8
@@ -15,10 +17,9 @@ _BAR_WIDTH = 30
 
 
 def cost_text(value) -> str:
-    """A JSON cost as people read it: ``3``, ``2.5``, ``none`` (no solution has it)."""
-    if value is None:
-        return 'none'
-    return f'{value:g}' if isinstance(value, float) else str(value)
+    """A JSON cost as people read it: ``3``, ``2.5``, ``none`` (no solution has it); the
+    core's one cost formatter."""
+    return format_cost(value)
 
 
 def item_text(item: dict) -> str:
