@@ -379,9 +379,10 @@ def test_diagnostics_count_reports_since_the_node_started(ros, tmp_path):
     assert probe.send_and_wait_event(NODE, 'Plate_initialPose')['accepted']
     table = write_table(str(tmp_path / 'table'), 2)
     assert probe.set_planner_parameter('graph_file', table).successful
-    probe.wait_for(lambda: probe.feasible['graph'] == 'TableAssembly'
-                   and probe.feasible['revision'] > expected.planner.revision + 2,
-                   'the switched graph')
+    # Both graphs are called TableAssembly: wait for a state only the new one has.
+    probe.wait_for(lambda: any(item['name'] == 'Plate_initPose'
+                               for item in probe.feasible['feasible']),
+                   'the switched graph offering Plate_initPose')
     assert probe.send_and_wait_event(NODE, 'Plate_initPose')['accepted']
 
     def counted():
