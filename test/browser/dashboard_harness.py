@@ -28,7 +28,7 @@ from std_msgs.msg import String
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 'ros'))
 from ros_harness import (entry_point, ros_environment, Spinner,  # noqa: E402
-                         subprocess_domain, unique_namespace)
+                         subprocess_domain, unique_namespace, wait_on)
 
 from andor_planner.ros.interface import (ASSIGNMENTS, EVENTS, EVENTS_QOS,  # noqa: E402
                                          FAILED_HYPERARCS, FEASIBLE, LATCHED_QOS,
@@ -108,14 +108,7 @@ class Watcher(Node):
 
     def wait_for(self, condition: Callable[[], bool], what: str,
                  timeout: float = TIMEOUT) -> None:
-        deadline = time.monotonic() + timeout
-        with self.changed:
-            while not condition():
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    raise AssertionError(f'timed out after {timeout} s waiting for {what}; '
-                                         f'last feasible: {self.feasible}')
-                self.changed.wait(min(remaining, 0.5))
+        wait_on(self.changed, condition, what, timeout, lambda: f'last feasible: {self.feasible}')
 
     def wait_connected(self) -> None:
         self.wait_for(lambda: self.feasible is not None and self.assignments is not None

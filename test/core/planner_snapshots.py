@@ -1,4 +1,5 @@
-"""What the core tests compare: graph files written into a folder, planner snapshots.
+"""What the core tests share: small graphs and graph files written into a folder, planner
+snapshots, and a guard for calls that could block.
 
 A module of its own, and test/core has no conftest.py: test/ros has one, only one module can
 be imported under the name ``conftest``, and ``from conftest import ...`` in either folder
@@ -8,8 +9,44 @@ from __future__ import annotations
 
 import os
 import textwrap
+import threading
+
+import pytest
 
 from andor_planner.core.planner import Planner
+
+#: The shipped default graph.
+SHIPPED = os.path.join(os.path.dirname(__file__), '..', '..', 'graphs', 'TableAssembly.txt')
+#: The shipped graph's two lower-graph instances (the legs' connections).
+LEG1, LEG2 = 'TableAssembly:h1:ConnectLegPlate', 'TableAssembly:h2:ConnectLegPlate'
+
+#: r has two producers with disjoint children: once ha ran, hb is not offered.
+ALTERNATIVES = '''
+    Alt 3 r
+    r 0
+    a 1
+    b 2
+    ha 1 r 1 -
+    a
+    hb 1 r 1 -
+    b
+'''
+
+#: Every solution needs c twice (once on each side of h1): a dead end waiting to happen.
+SHARED = '''
+    Shared 4 r
+    r 0
+    a 0
+    b 0
+    c 0
+    h1 2 r 1 -
+    a
+    b
+    h2 1 a 1 -
+    c
+    h3 1 b 1 -
+    c
+'''
 
 
 def write_file(folder, name: str, text: str) -> str:
@@ -44,3 +81,17 @@ def snapshot(planner: Planner) -> tuple:
             planner.assignments(), planner.accepted_count,
             [planner.node_status(n.id) for n in planner.graph.nodes],
             all_costs(planner))
+
+
+def finishes(call, seconds: float = 60.0, unblock=None):
+    """Run `call` in a thread and return its value; fail (after `unblock()` lets it go) if it
+    is still running after `seconds`: an open() blocked on a named pipe would be."""
+    result = {}
+    thread = threading.Thread(target=lambda: result.update(value=call()), daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        if unblock:
+            unblock()
+        pytest.fail(f'{call} was still blocked after {seconds} s')
+    return result.get('value')

@@ -9,7 +9,6 @@ import json
 import os
 import subprocess
 import sys
-import threading
 import tracemalloc
 
 import pytest
@@ -22,7 +21,7 @@ from andor_planner.core.reports import (MAX_JSON_NESTING, MAX_NAME_LENGTH, MAX_S
                                         parse_report)
 from andor_planner.core.session import Session
 
-from planner_snapshots import write_file
+from planner_snapshots import finishes, write_file
 
 GOOD = 'G 3 r\nr 0\na 1\nb 2\nh0 2 r 1 {lower}\na\nb\n'
 
@@ -31,19 +30,6 @@ def errors(path: str, **options) -> list:
     graph, problems = check_graph(path, **options)
     assert graph is None
     return [p for p in problems if p.is_error]
-
-
-def within(call, seconds: float = 60.0, unblock=None):
-    """`call()`, in a thread that must end within `seconds` (a blocked open would not)."""
-    result = {}
-    thread = threading.Thread(target=lambda: result.update(value=call()), daemon=True)
-    thread.start()
-    thread.join(seconds)
-    if thread.is_alive():
-        if unblock:
-            unblock()
-        pytest.fail(f'still blocked after {seconds} s')
-    return result['value']
 
 
 def release(pipe) -> callable:
@@ -55,14 +41,14 @@ def release(pipe) -> callable:
 def test_a_pipe_as_graph_file_is_refused_unopened(tmp_path):
     pipe = tmp_path / 'Top.txt'
     os.mkfifo(pipe)
-    [error] = within(lambda: errors(str(pipe)), unblock=release(pipe))
+    [error] = finishes(lambda: errors(str(pipe)), unblock=release(pipe))
     assert 'named pipe (FIFO), not a regular file' in error.message
 
 
 def test_a_pipe_as_lower_graph_is_refused_not_reported_missing(tmp_path):
     top = write_file(tmp_path, 'Top.txt', GOOD.format(lower='Pipe'))
     os.mkfifo(tmp_path / 'Pipe.txt')
-    [error] = within(lambda: errors(top), unblock=release(tmp_path / 'Pipe.txt'))
+    [error] = finishes(lambda: errors(top), unblock=release(tmp_path / 'Pipe.txt'))
     assert error.file.endswith('Pipe.txt') and 'named pipe' in error.message
 
 
@@ -84,7 +70,7 @@ def test_an_agents_file_that_cannot_be_read_is_refused_unread(tmp_path, kind):
         with pytest.raises(AgentsFileError, match='cannot read|above the limit') as raised:
             load_agents_file(str(path))
         return str(raised.value)
-    assert says in within(load, unblock=release(path) if kind == 'pipe' else None)
+    assert says in finishes(load, unblock=release(path) if kind == 'pipe' else None)
 
 
 # ----------------------------------------------------------------------------------------
@@ -131,7 +117,7 @@ def test_a_lower_graph_outside_the_top_folder_is_never_read(tmp_path):
     top = write_file(tmp_path / 'cell', 'Top.txt',
                      'G 4 r\nr 0\na 1\nb 2\nc 0\nh0 2 r 1 ../Outside\na\nb\n'
                      f'h1 1 r 1 {tmp_path / "Absolute"}\nc\n')
-    problems = within(lambda: errors(top), unblock=lambda: [
+    problems = finishes(lambda: errors(top), unblock=lambda: [
         release(tmp_path / name)() for name in ('Outside.txt', 'Absolute.txt')])
     assert len(problems) == 2
     for problem in problems:

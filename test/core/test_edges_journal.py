@@ -9,7 +9,6 @@ import json
 import os
 import subprocess
 import sys
-import threading
 
 import pytest
 
@@ -21,24 +20,10 @@ from andor_planner.core.journal import (GraphEntry, JournalLocked, read_journal,
 from andor_planner.core.planner import HYPERARC, NODE
 from andor_planner.core.session import Session
 
-from planner_snapshots import snapshot
+from planner_snapshots import finishes, snapshot
 
 N, H = NODE, HYPERARC
 START = [(N, 'Plate_initPose'), (N, 'Leg1_T'), (H, 'h0'), (N, 'Plate_assemblyPose')]
-
-
-def finishes(call, seconds: float = 60.0, unblock=None):
-    """Run `call` in a thread; fail (after `unblock()` lets it go) if it is still running
-    after `seconds`: an open() blocked on a pipe would be."""
-    result = {}
-    thread = threading.Thread(target=lambda: result.update(value=call()), daemon=True)
-    thread.start()
-    thread.join(seconds)
-    if thread.is_alive():
-        if unblock:
-            unblock()
-        pytest.fail(f'{call} was still blocked after {seconds} s')
-    return result.get('value')
 
 
 @pytest.fixture

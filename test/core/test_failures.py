@@ -6,7 +6,6 @@ there, every cost is what exhaustive enumeration says, and the table gets finish
 """
 from __future__ import annotations
 
-import os
 import random
 
 import pytest
@@ -19,12 +18,10 @@ from andor_planner.core.planner import FAILED, Planner
 from andor_planner.core.policy import cheapest
 from andor_planner.core.session import Session
 
-from planner_snapshots import snapshot
+from planner_snapshots import LEG1, LEG2, SHIPPED, snapshot
 from test_costs_bruteforce import check_state
 
-SHIPPED = os.path.join(os.path.dirname(__file__), '..', '..', 'graphs', 'TableAssembly.txt')
 TOP = 'TableAssembly'
-LEG1, LEG2 = 'TableAssembly:h1:ConnectLegPlate', 'TableAssembly:h2:ConnectLegPlate'
 
 
 @pytest.fixture

@@ -18,39 +18,10 @@ from andor_planner.core.outcomes import RejectionCode as Code
 from andor_planner.core.planner import HYPERARC, NODE, Planner
 from andor_planner.core.session import Session
 
-from planner_snapshots import offered, snapshot, write_file
+from planner_snapshots import ALTERNATIVES, LEG1, LEG2, offered, SHARED, snapshot, write_file
 
 N, H = NODE, HYPERARC
 TOP = 'TableAssembly'
-LEG1, LEG2 = 'TableAssembly:h1:ConnectLegPlate', 'TableAssembly:h2:ConnectLegPlate'
-
-#: Two alternatives for r with disjoint children (the reference offers both after one ran).
-ALTERNATIVES = '''
-    Alt 3 r
-    r 0
-    a 1
-    b 2
-    ha 1 r 1 -
-    a
-    hb 1 r 1 -
-    b
-'''
-
-#: Every solution needs c twice (once on each side of h1): a dead end waiting to happen.
-SHARED = '''
-    Shared 4 r
-    r 0
-    a 0
-    b 0
-    c 0
-    h1 2 r 1 -
-    a
-    b
-    h2 1 a 1 -
-    c
-    h3 1 b 1 -
-    c
-'''
 
 
 @pytest.fixture

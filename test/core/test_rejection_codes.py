@@ -6,7 +6,6 @@ each rejection leaves the state exactly as it was.
 """
 from __future__ import annotations
 
-import os
 
 import pytest
 
@@ -16,21 +15,8 @@ from andor_planner.core.items import HYPERARC, NODE
 from andor_planner.core.outcomes import RejectionCode as Code
 from andor_planner.core.session import Session
 
-from planner_snapshots import snapshot, write_file
+from planner_snapshots import ALTERNATIVES, LEG1, LEG2, SHIPPED, snapshot, write_file
 
-SHIPPED = os.path.join(os.path.dirname(__file__), '..', '..', 'graphs', 'TableAssembly.txt')
-LEG1, LEG2 = 'TableAssembly:h1:ConnectLegPlate', 'TableAssembly:h2:ConnectLegPlate'
-#: r has two producers with disjoint children: once ha ran, hb is not offered.
-ALTERNATIVES = '''
-    Alt 3 r
-    r 0
-    a 1
-    b 2
-    ha 1 r 1 -
-    a
-    hb 1 r 1 -
-    b
-'''
 START = [(NODE, 'Plate_initialPose'), (NODE, 'Leg1_initialPose'), (HYPERARC, 'h0'),
          (NODE, 'Plate_assemblyPose')]
 

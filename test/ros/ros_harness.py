@@ -103,6 +103,20 @@ def as_json(doc: dict) -> dict:
     return json.loads(dumps(doc))
 
 
+def wait_on(changed: threading.Condition, condition: Callable[[], bool], what: str,
+            timeout: float, last: Callable[[], str]) -> None:
+    """Wait until condition() holds, re-checked whenever `changed` is notified (and twice a
+    second); else fail the test, saying what was awaited and last() (the state last seen)."""
+    deadline = time.monotonic() + timeout
+    with changed:
+        while not condition():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise AssertionError(f'timed out after {timeout} s waiting for {what}; '
+                                     f'{last()}')
+            changed.wait(min(remaining, 0.5))
+
+
 class Probe(Node):
     """A client of the planner node: sends reports, records what the planner publishes."""
 
@@ -191,14 +205,7 @@ class Probe(Node):
     def wait_for(self, condition: Callable[[], bool], what: str,
                  timeout: float = TIMEOUT) -> None:
         """Wait until condition() holds (checked on every message), else fail the test."""
-        deadline = time.monotonic() + timeout
-        with self.changed:
-            while not condition():
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    raise AssertionError(f'timed out after {timeout} s waiting for {what}; '
-                                         f'last feasible: {self.feasible}')
-                self.changed.wait(min(remaining, 0.5))
+        wait_on(self.changed, condition, what, timeout, lambda: f'last feasible: {self.feasible}')
 
     # talking to the planner ------------------------------------------------------------
     def wait_connected(self) -> None:
