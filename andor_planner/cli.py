@@ -16,7 +16,7 @@ import json
 import os
 import random
 import sys
-from typing import Iterator, Optional, Sequence
+from typing import Any, Callable, Iterator, Optional, Sequence
 
 from . import __version__
 from .core.agents import agent_config, AgentConfig, AgentsFileError
@@ -529,34 +529,26 @@ def cmd_watch(args) -> int:
 
 
 # ---------------------------------------------------------------------------------------
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError('must be at least 1')
-    return value
+def _argument_type(convert: Callable[[str], Any], what: str, accept: Callable[[Any], bool],
+                   rule: str) -> Callable[[str], Any]:
+    """An argparse `type=`: `convert` the text (else "'x' is not <what>"), then check it
+    (else `rule`, said as the reason)."""
+    def parse(text: str) -> Any:
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not {what}') from None
+        if not accept(value):
+            raise argparse.ArgumentTypeError(rule)
+        return value
+    return parse
 
 
-def _probability(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError('must be between 0 and 1')
-    return value
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
-    if not value > 0 or value == float('inf'):
-        raise argparse.ArgumentTypeError('must be a positive number of seconds')
-    return value
+_positive = _argument_type(int, 'an integer', lambda v: v >= 1, 'must be at least 1')
+_probability = _argument_type(float, 'a number', lambda v: 0.0 <= v <= 1.0,
+                              'must be between 0 and 1')
+_seconds = _argument_type(float, 'a number of seconds', lambda v: 0 < v < float('inf'),
+                          'must be a positive number of seconds')
 
 
 def build_parser() -> argparse.ArgumentParser:
