@@ -671,6 +671,8 @@ class JournalFile:
         self._end = 0
         self._write_error: Optional[str] = None
         self._moved = False
+        #: Files a killed segment start left, removed on opening (for the log).
+        self.removed_staged: tuple[str, ...] = ()
         self._open()
 
     # -- opening ---------------------------------------------------------------------------
@@ -704,9 +706,43 @@ class JournalFile:
                 os.close(descriptor)         # renamed before we had it: open the new one
                 continue
             self._fd = descriptor
+            if self._write_error is None:
+                self.removed_staged = self._remove_staged_leftovers()
             return
         raise JournalError(f'cannot open journal {self.path}: it kept being replaced while '
                            'it was opened')
+
+    def _remove_staged_leftovers(self) -> tuple[str, ...]:
+        """Remove the ``<journal>.next-*`` files of planners killed while starting a new
+        segment (`start_segment` writes the new file under that name, then renames it).
+        Only the planner holding the journal starts segments, and this one holds it now, so
+        such a file is nobody's; one whose own lock is still held is left alone all the
+        same. Best effort: a file that cannot be removed stays. Returns the names removed."""
+        folder = os.path.dirname(os.path.abspath(self.path))
+        prefix = os.path.basename(self.path) + '.next-'
+        try:
+            names = [name for name in os.listdir(folder) if name.startswith(prefix)]
+        except OSError:
+            return ()
+        removed = []
+        for name in sorted(names):
+            staged = os.path.join(folder, name)
+            try:
+                descriptor = os.open(staged, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK
+                                     | os.O_CLOEXEC)
+            except OSError:
+                continue                     # a link, or gone: not ours to remove
+            try:
+                if not stat.S_ISREG(os.fstat(descriptor).st_mode):
+                    continue
+                fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                os.unlink(staged)
+                removed.append(staged)
+            except OSError:
+                continue                     # held (BlockingIOError) or not removable
+            finally:
+                os.close(descriptor)
+        return tuple(removed)
 
     def _check_kind(self, mode: int) -> None:
         if stat.S_ISLNK(mode):

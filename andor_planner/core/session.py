@@ -287,6 +287,9 @@ class Session:
         Raises JournalLocked when another planner holds it."""
         try:
             self._journal = JournalFile(self.journal_file)
+            for staged in self._journal.removed_staged:
+                self._log(f'journal: removed {staged}, left by a planner killed while it '
+                          'started a new segment (the journal itself holds the whole run)')
             self._resume(self._journal)
         except JournalLocked:
             self.close()

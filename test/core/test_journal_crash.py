@@ -99,6 +99,10 @@ def _die_at(stage: str) -> None:
             kill()
 
     def rename(source, target):
+        if stage != 'after the rename' and '.next-' in source:
+            # No link was made: the kept segment's name already held this journal (linked by
+            # a planner killed after its link). Up to the rename, that is the same state.
+            kill()
         real_replace(source, target)
         if stage == 'after the rename' and '.next-' in source:
             kill()
@@ -176,6 +180,9 @@ def test_sigkill_at_random_points_and_in_segment_rotation(tmp_path):
             # The entry was on disk before the segment was started: the change holds.
             assert restarted_state(tops[0], journal) == states[done + 1], \
                 f'{kind} killed {stage}'
+            # And the restart cleared the new segment the killed planner had begun.
+            assert not [name for name in os.listdir(tmp_path) if '.next-' in name], \
+                f'{kind} killed {stage}: a staged segment left behind'
             done += 1
     child = Child(tops, journal, done)
     while done < CHANGES:
