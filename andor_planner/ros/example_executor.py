@@ -6,9 +6,11 @@ For each of its agents it follows ``<planner>/<agent>/next_action``, "executes" 
 (the default) it also plays perception: every node ``<planner>/feasible`` offers is confirmed
 on ``<planner>/solved_nodes``. It follows ``<planner>/events`` for the answers to its own
 reports, matching them by their ``code``: a report the planner refused as ``overloaded`` is
-sent again after a short while; other refusals are logged. Beside the planner on the shipped
-graph, ``--agent robot`` alone plays the table assembly to the end; add ``--agent human`` to
-simulate the human too.
+sent again after a short while; other refusals are logged. With ``--fail-probability`` it
+reports some actions as failed on ``<planner>/failed_hyperarcs`` instead, and tries one
+again when the planner still wants it (its ``failures_to_block`` not reached yet). Beside
+the planner on the shipped graph, ``--agent robot`` alone plays the table assembly to the
+end; add ``--agent human`` to simulate the human too.
 
     example_executor --agent robot --agent human --delay 0.5 --exit-when-solved
 """
@@ -67,6 +69,8 @@ class ExampleExecutor(Node):
         self.fail_probability = fail_probability
         self._rng = random.Random(seed)
         self.failed = 0
+        #: Failed actions tried again because the planner still wanted them (a count).
+        self.retried = 0
         self.done = False
         #: Reports refused as overloaded and sent again (a count, for the log and tests).
         self.resent = 0
@@ -113,10 +117,7 @@ class ExampleExecutor(Node):
             scope, name = split_scoped_name(action)
             if self.fail_probability and self._rng.random() < self.fail_probability:
                 self.failed += 1
-                self._send('failed', json.dumps(
-                    {'name': name, 'graph': scope, 'agent': agent,
-                     'reason': 'simulated failure (--fail-probability)'},
-                    separators=(',', ':')))
+                self._send('failed', failure_payload(name, scope, agent))
                 self.get_logger().warning(f'{agent}: FAILED {action}')
                 return
             self._send('hyperarc', report_payload(name, scope, agent))
@@ -166,14 +167,33 @@ class ExampleExecutor(Node):
         if event.get('code') == RejectionCode.OVERLOADED:
             self._resend_later(event.get('name'))
             return
-        agent = event.get('agent') if event['action'] == 'hyperarc' else None
-        payload = report_payload(event.get('name'), event.get('graph'), agent)
-        if self._unanswered.pop(payload, None) is None or event.get('accepted'):
+        action = event['action']
+        agent = event.get('agent') if action in ('hyperarc', 'failed') else None
+        if action == 'failed':
+            payload = failure_payload(event.get('name'), event.get('graph'), agent)
+        else:
+            payload = report_payload(event.get('name'), event.get('graph'), agent)
+        if self._unanswered.pop(payload, None) is None:
+            return
+        if event.get('accepted'):
+            if action == 'failed':
+                self._try_again(agent, f'{event.get("graph")}:{event.get("name")}')
             return
         code = event.get('code')
         log = self.get_logger().info if code in _OVERTAKEN else self.get_logger().warning
         log(f'{event["action"]} {event.get("graph")}:{event.get("name")} refused '
             f'[{code}]: {event.get("reason")}')
+
+    def _try_again(self, agent: str, action: str) -> None:
+        """The planner took our failure of `action`. If it still wants it of us (its
+        failures_to_block was not reached, and nothing better came up), try it again, as a
+        real executor would retry a failed grasp; if it wants something else, the new
+        next_action has started that already."""
+        if agent in self._running or self._wanted.get(agent) != action:
+            return
+        self.retried += 1
+        self.get_logger().info(f'{agent}: the planner still wants {action}; trying again')
+        self._start(agent, action)
 
     def _resend_later(self, named: object) -> None:
         """The planner read nothing of a report it refused as overloaded; the event names it
@@ -202,6 +222,13 @@ def report_payload(name: str, scope: str, agent: Optional[str] = None) -> str:
     if agent is not None:
         report['agent'] = agent
     return json.dumps(report, separators=(',', ':'))
+
+
+def failure_payload(name: str, scope: str, agent: str) -> str:
+    """A simulated failure as the executor reports it on failed_hyperarcs."""
+    return json.dumps({'name': name, 'graph': scope, 'agent': agent,
+                       'reason': 'simulated failure (--fail-probability)'},
+                      separators=(',', ':'))
 
 
 def parse_arguments(argv: list[str]) -> argparse.Namespace:

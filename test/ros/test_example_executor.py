@@ -45,3 +45,29 @@ def test_reports_refused_as_overloaded_are_sent_again_and_the_task_is_done(ros):
     assert {e['name'] for e in accepted if e['action'] == NODE} >= {
         json.loads(leaf)['name'] for leaf in leaves}
     assert all(e['agent'] == 'robot' for e in accepted if e['action'] == 'hyperarc')
+
+
+def test_a_failed_action_is_tried_again_until_the_planner_blocks_it(ros):
+    # Three failures block a hyper-arc; every action of this executor fails.
+    ros.planner(failures_to_block=3)
+    log = add_to(ros, EventLog(context=ros.context))
+    probe = ros.probe()
+    executor = add_to(ros, ExampleExecutor(['robot'], 0.01, fail_probability=1.0,
+                                           context=ros.context))
+
+    def failures() -> list[tuple[str, str]]:
+        return [(e['graph'], e['name']) for e in log.events
+                if e['action'] == 'failed' and e['accepted']]
+    with log.changed:
+        assert log.changed.wait_for(lambda: len(failures()) >= 3, TIMEOUT), log.events[-10:]
+    first = failures()[0]
+    # The planner kept offering it, so the executor tried it again, twice; then it was
+    # blocked, and never failed a fourth time.
+    assert failures()[:3] == [first] * 3
+    graph, name = first
+    probe.wait_for(lambda: any((b['graph'], b['name'], b['failures']) == (graph, name, 3)
+                               for b in probe.feasible['blocked']), f'{name} blocked')
+    assert executor.retried >= 2
+    probe.wait_for(lambda: probe.next_action['robot'] != f'{graph}:{name}',
+                   'the next action moving on from the blocked arc')
+    assert failures().count(first) == 3
