@@ -35,6 +35,8 @@ from .interface import (DEFAULT_PLANNER, EVENTS, EVENTS_QOS, FEASIBLE, LATCHED_Q
 from .process import EXIT_USAGE, init_ros, RosArgumentsError, spin_until_shutdown
 from .wire import EXCERPT_CHARACTERS
 
+#: Exit code with --exit-when-solved when the planner reached a dead end instead.
+EXIT_DEAD_END = 1
 #: Seconds before a report the planner refused as overloaded is sent again.
 RESEND_DELAY = 0.5
 #: Refusals that only mean someone else was quicker (the plan has moved on): not warnings.
@@ -72,6 +74,8 @@ class ExampleExecutor(Node):
         #: Failed actions tried again because the planner still wanted them (a count).
         self.retried = 0
         self.done = False
+        #: Why the planner is at a dead end, while it is (None: it is not).
+        self.dead_end: Optional[str] = None
         #: Reports refused as overloaded and sent again (a count, for the log and tests).
         self.resent = 0
         self._report_pubs = {kind: self.create_publisher(String, planner_topic(planner, topic),
@@ -140,6 +144,15 @@ class ExampleExecutor(Node):
             self.get_logger().info('the graph is solved')
             if self.exit_when_solved:
                 self.done = True
+        elif doc.get('dead_end') and self.dead_end is None:
+            # Nothing an executor does gets the task done any more: say so once, and with
+            # --exit-when-solved end (exit code 1) instead of waiting for ever.
+            self.dead_end = str(doc.get('dead_end_reason') or 'no reason given')
+            self.get_logger().error(f'the planner is at a dead end: {self.dead_end}')
+            if self.exit_when_solved:
+                self.done = True
+        elif not doc.get('dead_end'):
+            self.dead_end = None             # undone or reset: work again
         if not self._confirm_states:
             return
         offered = {(item['graph'], item['name']) for item in doc.get('feasible', [])
@@ -245,7 +258,8 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
                         default=True, help='also confirm every offered node, like a '
                         'perception node (default on)')
     parser.add_argument('--exit-when-solved', action='store_true',
-                        help='exit once the planner says the graph is solved')
+                        help='exit once the planner says the graph is solved (exit code '
+                        '0), or that it is at a dead end (exit code 1)')
     parser.add_argument('--fail-probability', type=float, default=0.0, metavar='P',
                         help='report each action as failed with probability P instead of '
                         'done (on failed_hyperarcs), to show the planner routing around '
@@ -278,7 +292,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         while rclpy.ok() and not node.done:
             rclpy.spin_once(node, timeout_sec=0.5)
 
-    return spin_until_shutdown(node, spin)
+    spin_until_shutdown(node, spin)
+    return EXIT_DEAD_END if node.done and node.dead_end is not None else 0
 
 
 if __name__ == '__main__':

@@ -71,3 +71,15 @@ def test_a_failed_action_is_tried_again_until_the_planner_blocks_it(ros):
     probe.wait_for(lambda: probe.next_action['robot'] != f'{graph}:{name}',
                    'the next action moving on from the blocked arc')
     assert failures().count(first) == 3
+
+
+def test_with_exit_when_solved_a_dead_end_ends_the_executor(ros):
+    ros.planner()
+    probe = ros.probe()
+    # Every action of both agents fails, and one failure blocks an arc: a dead end.
+    executor = add_to(ros, ExampleExecutor(['robot', 'human'], 0.01, exit_when_solved=True,
+                                           fail_probability=1.0, context=ros.context))
+    probe.wait_for(lambda: probe.feasible['dead_end'], 'the dead end')
+    probe.wait_for(lambda: executor.done, 'the executor giving up')
+    assert executor.dead_end == probe.feasible['dead_end_reason']
+    assert not probe.feasible['solved']
