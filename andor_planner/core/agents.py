@@ -78,31 +78,15 @@ def _check_agent(name: object, where: str) -> str:
     return name
 
 
+_KEYS = ('agents', 'default', 'human', 'human_suffix', 'assign')
+
+
 def agent_config_from_dict(data: object, where: str = 'agents file',
                            human_suffix: Optional[str] = None, human: Optional[str] = None,
                            default: Optional[str] = None) -> AgentConfig:
     """Build an AgentConfig from parsed YAML; explicit arguments override the file."""
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise AgentsFileError(f'{where}: expected a mapping with keys agents, default, '
-                              'human, human_suffix, assign')
-    unknown = [key for key in data
-               if key not in ('agents', 'default', 'human', 'human_suffix', 'assign')]
-    if unknown:
-        shown = ', '.join(_shown(key) for key in unknown[:5]) + (
-            f' and {len(unknown) - 5} more' if len(unknown) > 5 else '')
-        raise AgentsFileError(f'{where}: unknown key(s) {shown}; allowed: agents, '
-                              'default, human, human_suffix, assign')
-    agents = data.get('agents', [])
-    if not isinstance(agents, list):
-        raise AgentsFileError(f'{where}: "agents" must be a list of names')
-    agents = [_check_agent(a, where) for a in agents]
-    assign = data.get('assign', {}) or {}
-    if not isinstance(assign, dict):
-        raise AgentsFileError(f'{where}: "assign" must map arc names to agent names')
-    assign = {str(k): _check_agent(v, f'{where}: assign {_shown(k)}')
-              for k, v in assign.items()}
+    data = _mapping(data, where)
+    agents = _listed_agents(data, where)
     suffix = human_suffix if human_suffix is not None else data.get('human_suffix', '_human')
     if not isinstance(suffix, str):
         raise AgentsFileError(f'{where}: "human_suffix" must be a string')
@@ -118,7 +102,7 @@ def agent_config_from_dict(data: object, where: str = 'agents file',
         human=None if human_name is None else _check_agent(human_name, where),
         default=_check_agent(default_name, where),
         extra_agents=tuple(agents),
-        assign=assign,
+        assign=_assignments(data, where),
     )
     if agents:
         missing = [a for a in config.agents if a not in agents]
@@ -126,6 +110,35 @@ def agent_config_from_dict(data: object, where: str = 'agents file',
             raise AgentsFileError(f'{where}: agent(s) {", ".join(missing[:5])} are used '
                                   'but not listed under "agents"')
     return config
+
+
+def _mapping(data: object, where: str) -> dict:
+    """The file's top level: a mapping of the known keys only (empty: nothing set)."""
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise AgentsFileError(f'{where}: expected a mapping with keys {", ".join(_KEYS)}')
+    unknown = [key for key in data if key not in _KEYS]
+    if unknown:
+        shown = ', '.join(_shown(key) for key in unknown[:5]) + (
+            f' and {len(unknown) - 5} more' if len(unknown) > 5 else '')
+        raise AgentsFileError(f'{where}: unknown key(s) {shown}; allowed: '
+                              f'{", ".join(_KEYS)}')
+    return data
+
+
+def _listed_agents(data: dict, where: str) -> list[str]:
+    agents = data.get('agents', [])
+    if not isinstance(agents, list):
+        raise AgentsFileError(f'{where}: "agents" must be a list of names')
+    return [_check_agent(a, where) for a in agents]
+
+
+def _assignments(data: dict, where: str) -> dict[str, str]:
+    assign = data.get('assign', {}) or {}
+    if not isinstance(assign, dict):
+        raise AgentsFileError(f'{where}: "assign" must map arc names to agent names')
+    return {str(k): _check_agent(v, f'{where}: assign {_shown(k)}') for k, v in assign.items()}
 
 
 #: Agents files above this size are refused unread (one that assigns every arc of a
