@@ -19,6 +19,7 @@ import re
 from typing import Optional
 
 from .costs import format_cost
+from .graph import GraphInstance
 from .items import FEASIBLE, SOLVED
 from .view import PlannerView
 
@@ -97,68 +98,14 @@ def _legend(colours: dict[str, str]) -> str:
 def to_dot(planner: PlannerView) -> str:
     """The whole hierarchy with the planner's current state."""
     g = planner.graph
-    offered_nodes = set(planner.feasible_node_ids())
-    offered_arcs = set(planner.feasible_arc_ids())
+    offered = (set(planner.feasible_node_ids()), set(planner.feasible_arc_ids()))
     colours = agent_colours(planner)
     lines = ['digraph andor {', '  rankdir=BT;', '  compound=true;',
              f'  graph [fontname="{_FONT}", fontsize=12, labelloc=b, labeljust=l];',
              f'  node [fontname="{_FONT}", fontsize=10];',
              f'  edge [fontname="{_FONT}", fontsize=9, color="#555555"];']
     for inst in g.instances:
-        active = planner.instance_active(inst.id)
-        lines.append(f'  subgraph cluster_{inst.id} {{')
-        lines.append(f'    id={_quote("graph:" + inst.scope)};')
-        lines.append(f'    class="andor-instance {"active" if active else "inactive"}";')
-        label = inst.scope + ('' if active else ' (inactive)')
-        lines.append(f'    label={_quote(label)};')
-        if not active:
-            lines.append(f'    style=dashed; color="{_INACTIVE}"; fontcolor="{_INACTIVE}";')
-        for n in inst.nodes:
-            node = g.nodes[n]
-            if planner.consumer(n) is not None:
-                state = 'consumed'
-            elif planner.node_status(n) == SOLVED:
-                state = 'solved'
-            elif planner.node_status(n) == FEASIBLE and n in offered_nodes:
-                state = 'feasible'
-            else:
-                state = 'open'
-            attrs = [f'id={_quote(f"node:{inst.scope}:{node.name}")}',
-                     f'class="andor-node state-{state}"', f'label={_quote(node.name)}',
-                     f'style=filled, fillcolor="{STATE_COLOURS[state]}"']
-            if n == inst.root:
-                attrs.append('peripheries=2')
-            lines.append(f'    n{n} [{", ".join(attrs)}];')
-        for a in inst.arcs:
-            arc = g.arcs[a]
-            agent = planner.arc_agent[a]
-            cost = planner.arc_cost(a)
-            failed = planner.arc_failed_out(a)
-            away = arc.lower is None and not planner.agent_available(agent)
-            state = ('solved' if planner.arc_solved(a) else
-                     'blocked' if failed is not None or away else
-                     'feasible' if a in offered_arcs else 'open')
-            second = agent if cost is None else agent + _SEPARATOR + format_cost(cost)
-            lines_of_label = [arc.name, second]
-            if failed is not None and not planner.arc_solved(a):
-                lines_of_label.append('failed' + (f': {failed[1]}' if failed[1] else ''))
-            elif away and state == 'blocked':
-                lines_of_label.append(f'{agent} away')
-            style = ('"filled,bold,dashed"' if failed is not None and state == 'blocked'
-                     else '"filled,bold"')
-            frame = _BLOCKED_FRAME if failed is not None and state == 'blocked' else \
-                colours[agent]
-            attrs = [f'id={_quote(f"hyperarc:{inst.scope}:{arc.name}")}',
-                     f'class="andor-arc state-{state} agent-{agent}"', 'shape=box',
-                     f'label={_quote(*lines_of_label)}', f'style={style}',
-                     f'color="{frame}"', f'fillcolor="{STATE_COLOURS[state]}"']
-            if cost is None and state == 'open':
-                attrs.append(f'fontcolor="{_OUT_OF_PLAY}"')
-            lines.append(f'    a{a} [{", ".join(attrs)}];')
-            lines.append(f'    a{a} -> n{arc.parent};')
-            for c in arc.children:
-                lines.append(f'    n{c} -> a{a} [arrowhead=none];')
-        lines.append('  }')
+        lines.extend(_cluster(planner, inst, offered, colours))
     for arc in g.arcs:
         if arc.lower is not None:
             lower_root = g.instances[arc.lower].root
@@ -167,6 +114,73 @@ def to_dot(planner: PlannerView) -> str:
     lines.append(_legend(colours))
     lines.append('}')
     return '\n'.join(lines) + '\n'
+
+
+def _cluster(planner: PlannerView, inst: GraphInstance, offered: tuple[set, set],
+             colours: dict[str, str]) -> list[str]:
+    """One graph instance: a cluster of its nodes and hyper-arcs."""
+    active = planner.instance_active(inst.id)
+    label = inst.scope + ('' if active else ' (inactive)')
+    lines = [f'  subgraph cluster_{inst.id} {{',
+             f'    id={_quote("graph:" + inst.scope)};',
+             f'    class="andor-instance {"active" if active else "inactive"}";',
+             f'    label={_quote(label)};']
+    if not active:
+        lines.append(f'    style=dashed; color="{_INACTIVE}"; fontcolor="{_INACTIVE}";')
+    for n in inst.nodes:
+        lines.append(_node_statement(planner, inst, n, n in offered[0]))
+    for a in inst.arcs:
+        lines.extend(_arc_statements(planner, inst, a, a in offered[1], colours))
+    lines.append('  }')
+    return lines
+
+
+def _node_statement(planner: PlannerView, inst: GraphInstance, n: int, offered: bool) -> str:
+    node = planner.graph.nodes[n]
+    if planner.consumer(n) is not None:
+        state = 'consumed'
+    elif planner.node_status(n) == SOLVED:
+        state = 'solved'
+    elif planner.node_status(n) == FEASIBLE and offered:
+        state = 'feasible'
+    else:
+        state = 'open'
+    attrs = [f'id={_quote(f"node:{inst.scope}:{node.name}")}',
+             f'class="andor-node state-{state}"', f'label={_quote(node.name)}',
+             f'style=filled, fillcolor="{STATE_COLOURS[state]}"']
+    if n == inst.root:
+        attrs.append('peripheries=2')
+    return f'    n{n} [{", ".join(attrs)}];'
+
+
+def _arc_statements(planner: PlannerView, inst: GraphInstance, a: int, offered: bool,
+                    colours: dict[str, str]) -> list[str]:
+    """A hyper-arc's box (name, agent and cost; why it is blocked) and its edges."""
+    arc = planner.graph.arcs[a]
+    agent = planner.arc_agent[a]
+    cost = planner.arc_cost(a)
+    failed = planner.arc_failed_out(a)
+    away = arc.lower is None and not planner.agent_available(agent)
+    solved = planner.arc_solved(a)
+    state = ('solved' if solved else 'blocked' if failed is not None or away else
+             'feasible' if offered else 'open')
+    second = agent if cost is None else agent + _SEPARATOR + format_cost(cost)
+    lines_of_label = [arc.name, second]
+    if failed is not None and not solved:
+        lines_of_label.append('failed' + (f': {failed[1]}' if failed[1] else ''))
+    elif away and state == 'blocked':
+        lines_of_label.append(f'{agent} away')
+    failed_blocked = failed is not None and state == 'blocked'
+    style = '"filled,bold,dashed"' if failed_blocked else '"filled,bold"'
+    attrs = [f'id={_quote(f"hyperarc:{inst.scope}:{arc.name}")}',
+             f'class="andor-arc state-{state} agent-{agent}"', 'shape=box',
+             f'label={_quote(*lines_of_label)}', f'style={style}',
+             f'color="{_BLOCKED_FRAME if failed_blocked else colours[agent]}"',
+             f'fillcolor="{STATE_COLOURS[state]}"']
+    if cost is None and state == 'open':
+        attrs.append(f'fontcolor="{_OUT_OF_PLAY}"')
+    return [f'    a{a} [{", ".join(attrs)}];', f'    a{a} -> n{arc.parent};',
+            *(f'    n{c} -> a{a} [arrowhead=none];' for c in arc.children)]
 
 
 # ----------------------------------------------------------------------------------------
