@@ -2,8 +2,9 @@
 
 This module only wires things together. Every report goes to `Session.submit`, every payload
 comes from `andor_planner.core.documents`; names and QoS are `interface`'s, the parameters
-`parameters`', the wire format `wire`'s, the publication rate `coalescer`'s, the health
-`diagnostics`' and the process's start and end `process`'.
+`parameters`', the wire format `wire`'s, what is published of the state and when
+`state_out`'s, the answers' flow control `answers`', a run-time graph switch
+`graph_switch`'s, the health `diagnostics`' and the process's start and end `process`'.
 
 Run it as ``ros2 run andor_planner planner_node``, ``planner_node`` (console script) or
 ``python -m andor_planner.ros.planner_node``; see ``docs/ros_interface.md``.
@@ -33,10 +34,7 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from ..core.agents import AgentConfig
-from ..core.documents import (assignments_document, dumps, event_document, plan_document,
-                              plan_summary, scoped_name)
-from ..core.dot import to_dot
-from ..core.feasible_delta import FeasibleWriter
+from ..core.documents import dumps, event_document, plan_document, scoped_name
 from ..core.graph import load_graph, TaskGraph
 from ..core.journal import JournalLocked
 from ..core.outcomes import Outcome, Rejection, RejectionCode
@@ -44,7 +42,6 @@ from ..core.planner import LOWER_LEAVES_MODES, Planner
 from ..core.problems import ReportFormatError
 from ..core.session import Session
 from .answers import AnswerChannel
-from .coalescer import Coalescer
 from .dds_profiles import use_node_profiles
 from .diagnostics import planner_status, ReportCounts
 from .graph_switch import GraphSwitch, SwitchRequest
@@ -58,6 +55,7 @@ from .parameters import (load_agent_config, load_task_graph, LoadedGraph, PARAME
 from .process import (EXIT_USAGE, ignore_late_interrupts, init_ros, RosArgumentsError,
                       spin_until_shutdown)
 from .share import find_share_directory, ShareNotFoundError
+from .state_out import StateOutput
 from .wire import message_excerpt, report_payload
 
 #: Rejections logged one by one in a second; beyond this they are counted (all are on
@@ -70,16 +68,6 @@ GIL_SWITCH_INTERVAL = 0.001
 #: Reports the worker applies in one go (one journal fsync, one state publication): bounds
 #: the delay a batch adds to the answer of its first report.
 MAX_BATCH = 100
-#: Graphs up to this many nodes and hyper-arcs get the plan behind ~/feasible's progress
-#: after every change (it takes well under a millisecond there); bigger ones at most every
-#: progress_period seconds.
-PROGRESS_EXACT_ITEMS = 2000
-#: Building the DOT may take at most this share of the node's time: on a big graph (an
-#: 11 MB picture at 10 000 legs) it goes out less often than dot_period.
-DOT_TIME_SHARE = 0.1
-#: Seconds between two looks for a ~/graph_dot subscriber while a picture is owed (the
-#: publisher's matched event says so at once; this is in case it never comes).
-DOT_RECHECK_PERIOD = 1.0
 #: The `source` of the events the node sends of its own accord.
 JOURNAL_SOURCE = 'journal'
 GRAPH_SWITCH_SOURCE = 'graph_file'
@@ -151,18 +139,6 @@ class PlannerNode(Node):
         # executor refuses a report under overload without waiting for the worker's batch.
         self._answer_lock = threading.Lock()
         self._counts = ReportCounts()
-        self._published_revision: Optional[int] = None
-        self._dot_revision: Optional[int] = None
-        # The feasible documents of the current run, item by item, and their deltas.
-        self._writer: Optional[FeasibleWriter] = None
-        self._delta_follows = False         # the last document's delta was published
-        # The plan summary ~/feasible shows: (planner, revision, summary, when computed).
-        self._summary: Optional[tuple[object, int, dict, float]] = None
-        self._published_summary: Optional[dict] = None
-        self._dot_owed = False              # a state change whose DOT nobody took yet
-        self._dot_wanted = False            # a ~/graph_dot subscriber appeared
-        self._dot_period = 0.0
-        self._dot_recheck_at = 0.0
         self._manage_gc = freeze_long_lived
         self._frozen_session: Optional[Session] = None
         self._journal_error_told: Optional[str] = None
@@ -294,24 +270,25 @@ class PlannerNode(Node):
                                          use_default_callbacks=False, **callbacks))
 
     def _create_endpoints(self) -> None:
-        self._feasible_pub = self._latched_publisher(FEASIBLE)
-        self._delta_pub = self._publisher(String, FEASIBLE_DELTA, DELTA_QOS)
-        self._assignments_pub = self._latched_publisher(ASSIGNMENTS)
-        # The DOT is built only for a subscriber: the publisher says when one appears.
-        self._dot_pub = self._publisher(String, GRAPH_DOT, LATCHED_QOS,
-                                        matched=self._on_dot_matched)
-        self._next_action_pubs = {agent: self._latched_publisher(next_action_topic(agent))
-                                  for agent in self._agents.agents}
-        self._next_action: dict[str, Optional[str]] = dict.fromkeys(self._agents.agents)
+        self._state = StateOutput(
+            lambda: self._session.planner,
+            {FEASIBLE: self._latched_publisher(FEASIBLE),
+             FEASIBLE_DELTA: self._publisher(String, FEASIBLE_DELTA, DELTA_QOS),
+             ASSIGNMENTS: self._latched_publisher(ASSIGNMENTS),
+             # The DOT is built only for a subscriber: the publisher says when one appears.
+             GRAPH_DOT: self._publisher(String, GRAPH_DOT, LATCHED_QOS, matched=lambda
+                                        info: self._state.on_dot_matched(info))},
+            {agent: self._latched_publisher(next_action_topic(agent))
+             for agent in self._agents.agents},
+            publish_period=self._param('publish_period'),
+            dot_period=self._param('dot_period'),
+            progress_period=self._param('progress_period'),
+            dot_enabled=lambda: self._param('publish_dot'), wake=self._wake_worker)
         self._answers = AnswerChannel(
             self._publisher(String, EVENTS, EVENTS_QOS), ANSWER_WINDOW,
             ANSWER_PATIENCE, lambda: self._stopping or not self.context.ok(),
             self.get_logger().warning, self.get_logger().info)
         self._diagnostics_pub = self._publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self._state_out = Coalescer(self._param('publish_period'), self._publish_latched)
-        self._dot_period = self._param('dot_period')
-        self._dot_out = Coalescer(self._dot_period, self._publish_dot)
-        self._progress_period = self._param('progress_period')
         for topic, kind in REPORT_TOPICS.items():
             # raw=True: the callback gets the serialized message, so an oversized one is
             # refused before it is decoded at all.
@@ -360,24 +337,15 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------------------------
     # state out
     def _publish_state(self, force: bool = False, now: bool = False) -> None:
-        """Republish the latched state if the planner changed since it was last published:
-        at once with `force` (everything) or `now`, else through the coalescers. Called
-        under the lock, after the journal has the change."""
+        """Log news (solved, a dead end), then republish the state if it changed (see
+        `StateOutput.changed`). Called under the lock, after the journal has the change."""
         self._log_progress()
-        if force:
-            self._published_revision = self._dot_revision = None
-            self._next_action = dict.fromkeys(self._next_action)
-        if self._session.planner.revision == self._published_revision:
-            return
-        if force or now:
-            self._state_out.flush()
-            self._dot_out.flush()
-        else:
-            self._state_out.changed()
-            self._dot_out.changed()
-            if self._state_out.pending or self._dot_out.pending:
-                with self._queue_changed:     # the worker sleeps until they are due
-                    self._queue_changed.notify()
+        self._state.changed(force, now)
+
+    def _wake_worker(self) -> None:
+        """The worker sleeps until reports come or a held-back publication is due."""
+        with self._queue_changed:
+            self._queue_changed.notify()
 
     def _log_progress(self) -> None:
         """Say when the task becomes solved, or a dead end (once each time it becomes so,
@@ -390,110 +358,6 @@ class PlannerNode(Node):
         if dead_end and not self._was_dead_end:
             self.get_logger().warning(f'dead end: {planner.dead_end_reason()}')
         self._was_solved, self._was_dead_end = solved, dead_end
-
-    def _publish_latched(self) -> None:
-        """~/feasible (and its delta), ~/assignments and the next actions, when the state
-        or the plan summary changed since they were last published."""
-        planner = self._session.planner
-        summary = self._plan_summary(planner)
-        new_state = planner.revision != self._published_revision
-        if not new_state and summary == self._published_summary:
-            return
-        self._published_revision, self._published_summary = planner.revision, summary
-        if self._writer is None or self._writer.planner is not planner:
-            self._writer = FeasibleWriter(planner)
-            self._delta_follows = False
-        self._feasible_pub.publish(String(data=self._writer.text(summary)))
-        if new_state:
-            self._publish_assignments(planner)
-        # A delta only for a subscriber; one who comes after a gap gets every item.
-        if self._delta_pub.get_subscription_count() > 0:
-            self._delta_pub.publish(String(data=self._writer.delta(
-                full=not self._delta_follows)))
-            self._delta_follows = True
-        else:
-            self._delta_follows = False
-
-    def _publish_assignments(self, planner) -> None:
-        assignments = planner.assignments()
-        self._assignments_pub.publish(
-            String(data=dumps(assignments_document(planner, assignments))))
-        for agent, publisher in self._next_action_pubs.items():
-            arc = assignments.get(agent)
-            action = '' if arc is None else scoped_name(planner.arc_item(arc))
-            if action != self._next_action[agent]:
-                self._next_action[agent] = action
-                publisher.publish(String(data=action))
-
-    # ------------------------------------------------------------------------------------
-    # the plan summary (progress, human_needed)
-    def _progress_lags(self, planner) -> bool:
-        """Whether ~/feasible may show the summary of an earlier plan (a big graph)."""
-        graph = planner.graph
-        return self._progress_period > 0 and \
-            len(graph.nodes) + len(graph.arcs) > PROGRESS_EXACT_ITEMS
-
-    def _plan_summary(self, planner) -> dict:
-        """The summary ~/feasible shows now: this state's, or on a big graph the last one
-        computed (the worker brings it up to date when `_progress_due_in` says so)."""
-        held = self._summary
-        if held is not None and held[0] is planner and (
-                held[1] == planner.revision or self._progress_lags(planner)):
-            return held[2]
-        return self._compute_summary(planner)
-
-    def _compute_summary(self, planner) -> dict:
-        summary = plan_summary(planner, planner.plan())
-        self._summary = (planner, planner.revision, summary, time.monotonic())
-        return summary
-
-    def _progress_due_in(self) -> Optional[float]:
-        """Seconds until the shown plan summary is to be brought up to date (<= 0: now),
-        None when it is up to date."""
-        held, planner = self._summary, self._session.planner
-        if held is None or held[0] is not planner or held[1] == planner.revision:
-            return None
-        return held[3] + self._progress_period - time.monotonic()
-
-    def _refresh_progress_if_due(self) -> None:
-        due = self._progress_due_in()
-        if due is not None and due <= 0:
-            self._compute_summary(self._session.planner)
-            self._state_out.changed()
-
-    # ------------------------------------------------------------------------------------
-    # the picture
-    def _publish_dot(self) -> None:
-        planner = self._session.planner
-        if not self._param('publish_dot') or planner.revision == self._dot_revision:
-            self._dot_owed = False
-            return
-        if self._dot_pub.get_subscription_count() == 0:
-            self._dot_owed = True       # built when someone subscribes (see _work)
-            return
-        self._dot_owed = False
-        self._dot_revision = planner.revision
-        started = time.monotonic()
-        self._dot_pub.publish(String(data=to_dot(planner)))
-        # The next one waits at least DOT_TIME_SHARE's inverse times as long as this took.
-        self._dot_out.period = max(self._dot_period,
-                                   (time.monotonic() - started) / DOT_TIME_SHARE)
-
-    def _on_dot_matched(self, info) -> None:
-        """Executor callback: a ~/graph_dot subscriber appeared (or left)."""
-        if info.current_count_change > 0:
-            with self._queue_changed:
-                self._dot_wanted = True
-                self._queue_changed.notify()
-
-    def _offer_dot(self) -> None:
-        """The worker, under the lock: a picture owed and now wanted goes out (at once, or
-        when dot_period since the last one ends)."""
-        wanted, self._dot_wanted = self._dot_wanted, False
-        if self._dot_owed and (wanted or time.monotonic() >= self._dot_recheck_at):
-            self._dot_recheck_at = time.monotonic() + DOT_RECHECK_PERIOD
-            if self._dot_pub.get_subscription_count() > 0:
-                self._dot_out.changed()
 
     def _freeze_long_lived(self) -> None:
         """Move the loaded graph and planner out of the garbage collector's sight: they live
@@ -628,10 +492,7 @@ class PlannerNode(Node):
                 with self._lock:
                     if batch:
                         self._apply_batch(batch)
-                    self._state_out.publish_if_due()
-                    self._offer_dot()
-                    self._dot_out.publish_if_due()
-                    self._refresh_progress_if_due()
+                    self._state.publish_due()
                     if self._manage_gc and self._session is not self._frozen_session:
                         self._freeze_long_lived()       # a new run: the graph switched
             except Exception as err:  # noqa: B902 - a bug must cost one batch, not the node
@@ -657,12 +518,9 @@ class PlannerNode(Node):
             while not self._stopping:
                 due: list[float] = []
                 if not self._applying:      # else the one applying notifies when done
-                    if self._queue or self._dot_wanted:
+                    if self._queue or self._state.dot_wanted:
                         break
-                    due = [d for d in (self._state_out.due_in(), self._dot_out.due_in(),
-                                       self._progress_due_in()) if d is not None]
-                    if self._dot_owed:
-                        due.append(self._dot_recheck_at - time.monotonic())
+                    due = self._state.due_in()
                     if due and min(due) <= 0:
                         break
                 self._queue_changed.wait(min(due) if due else None)
@@ -768,13 +626,13 @@ class PlannerNode(Node):
                 self._switch.start()
         with self._guarded('parameter change'), self._lock:
             if 'publish_dot' in names:
-                self._publish_dot()
+                self._state.publish_dot()
             if 'publish_period' in names:
-                self._state_out.period = names['publish_period'].value
+                self._state.publish_period = names['publish_period'].value
             if 'dot_period' in names:
-                self._dot_out.period = self._dot_period = names['dot_period'].value
+                self._state.dot_period = names['dot_period'].value
             if 'progress_period' in names:
-                self._progress_period = names['progress_period'].value
+                self._state.progress_period = names['progress_period'].value
             if 'diagnostics_period' in names:
                 self.destroy_timer(self._diagnostics_timer)
                 self._diagnostics_timer = self.create_timer(

@@ -24,7 +24,7 @@ from andor_planner.core.generate import write_table
 from andor_planner.core.graph import load_graph
 from andor_planner.core.policy import cheapest
 from andor_planner.core.session import Session
-from andor_planner.ros import planner_node
+from andor_planner.ros import state_out
 from andor_planner.ros.interface import (DELTA_QOS, FEASIBLE, FEASIBLE_DELTA, GRAPH_DOT,
                                          LATCHED_QOS, planner_topic)
 from andor_planner.ros.share import default_graph_path
@@ -140,7 +140,7 @@ def test_no_picture_is_built_without_a_subscriber_and_a_late_one_gets_the_latest
     def counted(planner):
         built.append(planner.revision)
         return to_dot(planner)
-    monkeypatch.setattr(planner_node, 'to_dot', counted)
+    monkeypatch.setattr(state_out, 'to_dot', counted)
     planner = ros.planner(dot_period=0.0)
     watcher = follower(ros, planner)
     probe = ros.probe()       # the probe watches ~/graph_dot: take it away first
