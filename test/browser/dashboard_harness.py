@@ -27,7 +27,7 @@ from std_msgs.msg import String
 # The subprocess helpers of the ROS tests (environment, entry points, domains).
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 'ros'))
-from ros_harness import (entry_point, ros_environment, Spinner,  # noqa: E402
+from ros_harness import (entry_point, ros_environment, SOURCE, Spinner,  # noqa: E402
                          subprocess_domain, unique_namespace, wait_on)
 
 from andor_planner.ros.interface import (ASSIGNMENTS, EVENTS, EVENTS_QOS,  # noqa: E402
@@ -121,13 +121,19 @@ class Watcher(Node):
 
     def report(self, kind: str, name: str, graph: Optional[str] = None,
                agent: Optional[str] = None) -> dict:
-        """Send one report and return the planner's event for it."""
+        """Send one report and return the planner's event for it: the first after it from
+        that topic naming the item (a late event of an undo or reset through the dashboard,
+        say, may come in between)."""
         item = {'name': name, **({'graph': graph} if graph else {}),
                 **({'agent': agent} if agent else {})}
         before = len(self.events)
         self.publishers_by_kind[kind].publish(String(data=json.dumps(item)))
-        self.wait_for(lambda: len(self.events) > before, f'the event for {item}')
-        return self.events[before]
+
+        def answers() -> list[dict]:
+            return [e for e in self.events[before:]
+                    if e['source'] == SOURCE[kind] and e.get('name') == name]
+        self.wait_for(lambda: answers(), f'the event for {item}')
+        return answers()[0]
 
     def play_cheapest(self) -> dict:
         """One step of the golden traces' policy: the cheapest offered item, nodes first on
