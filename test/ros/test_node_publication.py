@@ -87,9 +87,10 @@ def play(probe, expected: Session, steps: int, follower: Follower) -> None:
             break
         item, _ = cheapest(expected.planner.feasible())
         payload = json.dumps({'name': item.name, 'graph': item.scope})
-        assert probe.send_and_wait_event(item.kind, payload)['accepted']
+        event = probe.send_and_wait_event(item.kind, payload)
+        assert event['accepted'], event
         expected.submit(item.kind, payload)
-        revision = probe.events[-1]['revision']
+        revision = event['revision']
         follower.wait_for(lambda: follower.deltas and follower.deltas[-1]['revision']
                           >= revision, f'the delta of revision {revision}')
 

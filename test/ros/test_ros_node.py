@@ -339,10 +339,9 @@ def test_next_action_topic_for_every_agent(ros, tmp_path):
 
     payload = json.dumps({'name': 'h0', 'graph': 'TableAssembly', 'agent': 'helper'})
     expected.session.submit(HYPERARC, payload)
-    probe.send(HYPERARC, payload)
+    assert probe.send_and_wait_event(HYPERARC, payload)['agent'] == 'helper'
     assert_probe_matches(probe, expected, 'after the helper did h0')
     assert probe.next_action['helper'] == ''
-    assert probe.events[-1]['agent'] == 'helper'
     for history in probe.next_action_history.values():
         assert_no_repeats(history)
 
