@@ -6,15 +6,17 @@ lower graph named by several arcs is read once and instantiated once per arc.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 import contextlib
 from dataclasses import dataclass, field
 import gc
 import hashlib
 import os
+from itertools import repeat
 from typing import Iterator, Optional
 
 from .costs import format_cost, static_best_cost
-from .graph_file import ArcDecl, Cost, GraphDescription, read_graph_file
+from .graph_file import ARC_COST, ARC_LOWER, Cost, GraphDescription, read_graph_file
 from .problems import ERROR, GraphLoadError, Problem, quoted, WARNING
 from .reports import MAX_SCOPE_LENGTH
 
@@ -75,10 +77,11 @@ class TaskGraph:
     warnings: tuple[Problem, ...]
     content_hash: str
     files: tuple[str, ...]
-    node_index: dict[tuple[str, str], int] = field(default_factory=dict)
-    arc_index: dict[tuple[str, str], int] = field(default_factory=dict)
-    nodes_by_name: dict[str, list[int]] = field(default_factory=dict)
-    arcs_by_name: dict[str, list[int]] = field(default_factory=dict)
+    # (scope, name) -> id, name -> ids in every instance (in id order), scope -> instance
+    node_index: Mapping[tuple[str, str], int] = field(default_factory=dict)
+    arc_index: Mapping[tuple[str, str], int] = field(default_factory=dict)
+    nodes_by_name: Mapping[str, list[int]] = field(default_factory=dict)
+    arcs_by_name: Mapping[str, list[int]] = field(default_factory=dict)
     instance_by_scope: dict[str, int] = field(default_factory=dict)
 
     @property
@@ -126,11 +129,18 @@ class _Loader:
         self.lower_of: dict[tuple[str, str], str] = {}
         self.raw: dict[str, bytes] = {}
         self._found: dict[tuple[str, str], str] = {}
+        self._refined: dict[str, list[tuple[int, str]]] = {}
+        self._shown: dict[str, str] = {}
 
     def display(self, path: str) -> str:
         """A path as messages show it: relative to the current folder when the user gave a
         relative top-level path, else absolute."""
-        return os.path.relpath(path) if self.relative else path
+        if not self.relative:
+            return path
+        shown = self._shown.get(path)
+        if shown is None:       # every instance of a lower graph shows its file
+            shown = self._shown[path] = os.path.relpath(path)
+        return shown
 
     def within_bounds(self, path: str) -> bool:
         """Whether a lower graph may be read from `path`: inside the top graph's folder
@@ -156,20 +166,22 @@ class _Loader:
                 continue
             self.raw[path] = raw[shown]
             including_dir = os.path.dirname(path)
-            for arc in desc.arcs:
-                if arc.lower is None:
+            for arc, lower in enumerate(desc.arc_lowers):
+                if lower is None:
                     continue
-                found = self.resolve_lower(path, arc, including_dir)
+                found = self.resolve_lower(path, desc, arc, including_dir)
                 if found is not None:
-                    self.lower_of[(path, arc.name)] = found
+                    self.lower_of[(path, desc.arc_names[arc])] = found
                     todo.append(found)
 
-    def resolve_lower(self, path: str, arc: ArcDecl, including_dir: str) -> Optional[str]:
+    def resolve_lower(self, path: str, desc: GraphDescription, arc: int,
+                      including_dir: str) -> Optional[str]:
         """The file of an arc's lower graph, or None (with the problem recorded)."""
-        key = (including_dir, arc.lower)
+        lower = desc.arc_lowers[arc]
+        key = (including_dir, lower)
         if key in self._found:        # a table's legs all name one file: look once
             return self._found[key]
-        tried = _candidates(arc.lower, including_dir, self.top_dir)
+        tried = _candidates(lower, including_dir, self.top_dir)
         allowed = [p for p in tried if self.within_bounds(p)]
         # Anything that is there and not a folder: a pipe or a device is then refused by
         # the reader, with the reason, rather than reported missing.
@@ -178,12 +190,13 @@ class _Loader:
         if found is not None:
             self._found[key] = found
             return found
-        tok = arc.lower_token
-        name = quoted(arc.lower)
+        tok = desc.arc_token(arc, ARC_LOWER)
+        name = quoted(lower)
+        arc_name = desc.arc_names[arc]
         if not allowed:
             self.problems.append(Problem(
                 ERROR, self.display(path), tok.line, tok.column,
-                f'lower-level graph {name} of hyper-arc {quoted(arc.name)} is outside the '
+                f'lower-level graph {name} of hyper-arc {quoted(arc_name)} is outside the '
                 f'top graph\'s folder {self.display(self.top_dir)}; lower graphs are read '
                 'only from that folder and its subfolders, so it was not read. Move it '
                 'there, or allow lower graphs outside (andor --allow-lower-outside; the '
@@ -192,7 +205,7 @@ class _Loader:
         outside = len(allowed) < len(tried)
         self.problems.append(Problem(
             ERROR, self.display(path), tok.line, tok.column,
-            f'lower-level graph {name} of hyper-arc {quoted(arc.name)} not found; tried '
+            f'lower-level graph {name} of hyper-arc {quoted(arc_name)} not found; tried '
             + ', '.join(self.display(p) for p in allowed)
             + (' (not outside the top graph\'s folder)' if outside else '')
             + '. Put the file there or write "-" if the arc is not refined'))
@@ -221,8 +234,8 @@ class _Loader:
                 self.items[path] = 0
                 return
             on_chain[path] = len(frames)
-            frames.append([path, iter(desc.arcs), 1, len(desc.nodes) + len(desc.arcs),
-                           None, None])
+            frames.append([path, iter(range(len(desc.arc_names))), 1,
+                           len(desc.node_names) + len(desc.arc_names), None, None])
 
         enter(self.top_path)
         while frames:
@@ -240,24 +253,26 @@ class _Loader:
                 del on_chain[path]
                 frames.pop()
                 continue
-            lower = self.lower_of.get((path, arc.name))
+            desc = self.descs[path]
+            arc_name = desc.arc_names[arc]
+            lower = self.lower_of.get((path, arc_name))
             if lower is None:
                 continue
             if lower in on_chain:
                 links = [(f[0], f[5]) for f in frames[on_chain[lower]:-1]]
                 chain = ' -> '.join(f'{self.display(f)} ({a})' for f, a in links)
                 chain = (chain + ' -> ' if chain else '') + \
-                    f'{self.display(path)} ({arc.name}) -> {self.display(lower)}'
+                    f'{self.display(path)} ({arc_name}) -> {self.display(lower)}'
                 key = frozenset([f for f, _ in links] + [path, lower])
                 if key not in reported:
                     reported.add(key)
-                    tok = arc.lower_token
+                    tok = desc.arc_token(arc, ARC_LOWER)
                     self.problems.append(Problem(
                         ERROR, self.display(path), tok.line, tok.column,
-                        f'lower-level graph {arc.lower!r} includes itself: {chain}; '
-                        'a graph cannot be refined by itself'))
+                        f'lower-level graph {desc.arc_lowers[arc]!r} includes itself: '
+                        f'{chain}; a graph cannot be refined by itself'))
                 continue
-            frame[4], frame[5] = lower, arc.name
+            frame[4], frame[5] = lower, arc_name
             enter(lower)
 
         total = count.get(self.top_path, 0)
@@ -274,23 +289,23 @@ class _Loader:
         scopes themselves grow with the depth, and building them for a chain thousands
         deep takes memory of the depth squared before anything could be refused."""
         # file -> (length of the longest scope suffix below it, the arc that gives it)
-        tail: dict[str, tuple[int, Optional[ArcDecl]]] = {}
+        tail: dict[str, tuple[int, Optional[int]]] = {}
         stack = [self.top_path]
         while stack:
             path = stack[-1]
             if path in tail:
                 stack.pop()
                 continue
-            refined = [(arc, self.lower_of[(path, arc.name)]) for arc in self.descs[path].arcs
-                       if (path, arc.name) in self.lower_of]
+            refined = self.refined_arcs(path)
             pending = [lower for _, lower in refined if lower not in tail]
             if pending:
                 stack.extend(pending)
                 continue
             stack.pop()
-            best: tuple[int, Optional[ArcDecl]] = (0, None)
+            best: tuple[int, Optional[int]] = (0, None)
+            names = self.descs[path].arc_names
             for arc, lower in refined:
-                length = 2 + len(arc.name) + len(self.descs[lower].name) + tail[lower][0]
+                length = 2 + len(names[arc]) + len(self.descs[lower].name) + tail[lower][0]
                 if length > best[0]:
                     best = (length, arc)
             tail[path] = best
@@ -299,21 +314,32 @@ class _Loader:
         deepest = length + tail[path][0]
         depth = 0
         while deepest > MAX_SCOPE_LENGTH:
-            arc = tail[path][1]
-            lower = self.lower_of[(path, arc.name)]
-            length += 2 + len(arc.name) + len(self.descs[lower].name)
+            desc, arc = self.descs[path], tail[path][1]
+            arc_name = desc.arc_names[arc]
+            lower = self.lower_of[(path, arc_name)]
+            length += 2 + len(arc_name) + len(self.descs[lower].name)
             depth += 1
             if length > MAX_SCOPE_LENGTH:
-                tok = arc.lower_token
+                tok = desc.arc_token(arc, ARC_LOWER)
                 self.problems.append(Problem(
                     ERROR, self.display(path), tok.line, tok.column,
-                    f'the graph instance that hyper-arc {quoted(arc.name)} refines, {depth} '
+                    f'the graph instance that hyper-arc {quoted(arc_name)} refines, {depth} '
                     f'level(s) below the top, has a scope of {length} characters (the graph '
                     'and arc names from the top down, joined by ":"); a report names a scope '
                     f'in at most {MAX_SCOPE_LENGTH}, so its items could never be reported. '
                     'Use shorter graph and arc names, or fewer levels'))
                 return
             path = lower
+
+    def refined_arcs(self, path: str) -> list[tuple[int, str]]:
+        """(arc, lower file) for each arc of a file that a lower graph refines."""
+        refined = self._refined.get(path)
+        if refined is None:
+            lower_of = self.lower_of
+            keys = [(path, name) for name in self.descs[path].arc_names]
+            refined = self._refined[path] = [(arc, lower_of[key]) for arc, key in
+                                             enumerate(keys) if key in lower_of]
+        return refined
 
     def check_refined_costs(self) -> None:
         best: dict[str, Optional[Cost]] = {}
@@ -328,7 +354,7 @@ class _Loader:
                     stack.pop()
                     continue
                 desc = self.descs[top]
-                lowers = [self.lower_of.get((top, arc.name)) for arc in desc.arcs]
+                lowers = [self.lower_of.get((top, name)) for name in desc.arc_names]
                 pending = [lower for lower in lowers if lower is not None and lower not in best]
                 if pending and top not in expanded:
                     expanded.add(top)
@@ -337,124 +363,219 @@ class _Loader:
                 if pending:              # an include cycle (already reported as an error)
                     best[top] = None
                     continue
-                arc_cost = {arc.name: best[lower] if lower else arc.cost
-                            for arc, lower in zip(desc.arcs, lowers)}
+                arc_cost = {name: best[lower] if lower else cost
+                            for name, cost, lower in zip(desc.arc_names, desc.arc_costs,
+                                                         lowers)}
                 best[top] = static_best_cost(desc, arc_cost)
             return best[path]
 
         for path, desc in self.descs.items():
             if desc is None:
                 continue
-            for arc in desc.arcs:
-                lower = self.lower_of.get((path, arc.name))
-                if lower is None:
-                    continue
+            for arc, lower in self.refined_arcs(path):
                 lower_best = best_cost(lower)
-                if lower_best is not None and lower_best != arc.cost:
-                    tok = arc.cost_token
+                if lower_best is not None and lower_best != desc.arc_costs[arc]:
+                    tok = desc.arc_token(arc, ARC_COST)
                     self.problems.append(Problem(
                         WARNING, self.display(path), tok.line, tok.column,
-                        f'hyper-arc {arc.name!r} has cost {arc.cost_token.text} in the file, '
+                        f'hyper-arc {desc.arc_names[arc]!r} has cost {tok.text} in the file, '
                         f'but its lower graph {self.display(lower)} costs '
                         f'{format_cost(lower_best)} at best; the lower graph\'s cost is used'))
 
     def build(self) -> TaskGraph:
-        instances: list[GraphInstance] = []
-        # Two passes: ids, parents, children, producers and users first, then each record
-        # once (a frozen record costs a call per field to make, and producers, users and
-        # the refining instance are only known at the end).
-        order: list[tuple[GraphDescription, int]] = []     # (file, instance) in id order
-        parents: list[int] = []
-        children: list[tuple[int, ...]] = []
-        lowers: list[Optional[int]] = []
-        producers: list[list[int]] = []
-        users: list[list[int]] = []
-
-        # Depth first, each instance before the instances refining its arcs (ids follow that
-        # order); an explicit stack, as hierarchies may be deeper than the recursion limit.
+        descs = self.descs
+        # Instances depth first, each before the instances refining its arcs (ids follow
+        # that order); an explicit stack, as hierarchies may be deeper than the recursion
+        # limit. First only where each goes: (file, scope, upper arc, depth, first node id,
+        # first arc id).
+        plan: list[tuple[str, str, Optional[int], int, int, int]] = []
+        refining: dict[int, int] = {}       # refined arc -> the instance refining it
         todo: list[tuple[str, str, Optional[int], int]] = [
-            (self.top_path, self.descs[self.top_path].name, None, 0)]
-        lower_of = self.lower_of
+            (self.top_path, descs[self.top_path].name, None, 0)]
+        node_count = arc_count = 0
         while todo:
             path, scope, upper, depth = todo.pop()
-            desc = self.descs[path]
-            inst_id = len(instances)
             if upper is not None:
-                lowers[upper] = inst_id
-            first_node = len(producers)
-            node_ids = {decl.name: first_node + k for k, decl in enumerate(desc.nodes)}
-            for _ in desc.nodes:
-                producers.append([])
-                users.append([])
-            first_arc = len(parents)
-            refined = []
-            for decl in desc.arcs:
-                arc_id = len(parents)
-                parent = node_ids[decl.parent]
-                kids = tuple(map(node_ids.__getitem__, decl.children))
-                producers[parent].append(arc_id)
-                for c in kids:
-                    users[c].append(arc_id)
-                parents.append(parent)
-                children.append(kids)
-                lowers.append(None)
-                lower = lower_of.get((path, decl.name))
-                if lower is not None:
-                    refined.append((lower, f'{scope}:{decl.name}:{self.descs[lower].name}',
-                                    arc_id, depth + 1))
-            leaves = tuple(n for n in range(first_node, len(producers)) if not producers[n])
-            instances.append(GraphInstance(inst_id, scope, desc.name, self.display(path),
-                                           node_ids[desc.root], upper, depth,
-                                           range(first_node, len(producers)),
-                                           range(first_arc, len(parents)), leaves))
-            order.append((desc, inst_id))
-            todo.extend(reversed(refined))
+                refining[upper] = len(plan)
+            plan.append((path, scope, upper, depth, node_count, arc_count))
+            desc = descs[path]
+            names = desc.arc_names
+            todo.extend(reversed([(lower, f'{scope}:{names[arc]}:{descs[lower].name}',
+                                   arc_count + arc, depth + 1)
+                                  for arc, lower in self.refined_arcs(path)]))
+            node_count += len(desc.node_names)
+            arc_count += len(names)
+        # One int object per id, shared by the records and tuples that hold it (the top
+        # file's own, which its instance uses as they are, then one for each further id).
+        top = descs[self.top_path].indexed
+        node_ids = list(top.node_index.values())
+        node_ids += range(len(node_ids), node_count)
+        arc_ids = list(top.arc_index.values())
+        arc_ids += range(len(arc_ids), arc_count)
+        instances: list[GraphInstance] = []
         nodes: list[Node] = []
         arcs: list[HyperArc] = []
-        for desc, inst_id in order:
-            for decl in desc.nodes:
-                n = len(nodes)
-                nodes.append(Node(n, inst_id, decl.name, decl.cost, tuple(producers[n]),
-                                  tuple(users[n])))
-            for decl in desc.arcs:
-                a = len(arcs)
-                arcs.append(HyperArc(a, inst_id, decl.name, parents[a], children[a],
-                                     decl.cost, lowers[a]))
-        del producers, users
+        for inst_id, (path, scope, upper, depth, first_node, first_arc) in enumerate(plan):
+            desc = descs[path]
+            g = desc.indexed
+            own_nodes = node_ids[first_node:first_node + len(desc.node_names)]
+            own_arcs = arc_ids[first_arc:first_arc + len(desc.arc_names)]
+            if first_node == 0 and first_arc == 0:
+                producers, users, parents, children = g.producers, g.users, g.parents, g.children
+            else:
+                # The file's graph moved to this instance's ids.
+                node_id, arc_id = own_nodes.__getitem__, own_arcs.__getitem__
+                producers = [tuple(map(arc_id, p)) for p in g.producers]
+                users = [tuple(map(arc_id, u)) for u in g.users]
+                parents = list(map(node_id, g.parents))
+                children = [tuple(map(node_id, c)) for c in g.children]
+            nodes += map(_new_node, own_nodes, repeat(inst_id), desc.node_names, desc.node_costs,
+                         producers, users)
+            arcs += map(_new_arc, own_arcs, repeat(inst_id), desc.arc_names, parents, children,
+                        desc.arc_costs, map(refining.get, own_arcs))
+            leaves = tuple(node for node, made in zip(own_nodes, producers) if not made)
+            instances.append(GraphInstance(
+                inst_id, scope, desc.name, self.display(path), own_nodes[g.root], upper, depth,
+                range(first_node, first_node + len(own_nodes)),
+                range(first_arc, first_arc + len(own_arcs)), leaves))
         digest = hashlib.sha256()
-        top = self.top_dir + os.sep
+        top_dir = self.top_dir + os.sep
         for path in sorted(self.raw):
             # Files are absolute and normalised: below the top folder, the relative path
             # is the rest of the string (os.path.relpath takes a good share of loading).
-            rel = path[len(top):] if path.startswith(top) else os.path.relpath(
+            rel = path[len(top_dir):] if path.startswith(top_dir) else os.path.relpath(
                 path, self.top_dir)
             digest.update(rel.encode() + b'\0')
             digest.update(self.raw[path] + b'\0')
-        graph = TaskGraph(self.display(self.top_path), tuple(instances), tuple(nodes),
-                          tuple(arcs), tuple(p for p in self.problems if not p.is_error),
-                          digest.hexdigest(), tuple(self.display(p) for p in sorted(self.raw)))
-        node_index, arc_index = graph.node_index, graph.arc_index
-        nodes_by_name, arcs_by_name = graph.nodes_by_name, graph.arcs_by_name
-        for inst in instances:
-            scope = inst.scope
-            graph.instance_by_scope[scope] = inst.id
-            for n in inst.nodes:
-                name = nodes[n].name
-                node_index[(scope, name)] = n
-                same = nodes_by_name.get(name)
-                if same is None:
-                    nodes_by_name[name] = [n]
-                else:
-                    same.append(n)
-            for a in inst.arcs:
-                name = arcs[a].name
-                arc_index[(scope, name)] = a
-                same = arcs_by_name.get(name)
-                if same is None:
-                    arcs_by_name[name] = [a]
-                else:
-                    same.append(a)
-        return graph
+        instance_by_scope = {inst.scope: inst.id for inst in instances}
+        node_tables = [descs[path].indexed.node_index for path, *_ in plan]
+        arc_tables = [descs[path].indexed.arc_index for path, *_ in plan]
+        node_firsts = [step[4] for step in plan]
+        arc_firsts = [step[5] for step in plan]
+        return TaskGraph(self.display(self.top_path), tuple(instances), tuple(nodes),
+                         tuple(arcs), tuple(p for p in self.problems if not p.is_error),
+                         digest.hexdigest(), tuple(self.display(p) for p in sorted(self.raw)),
+                         ScopedIds(instance_by_scope, node_tables, node_firsts, node_ids),
+                         ScopedIds(instance_by_scope, arc_tables, arc_firsts, arc_ids),
+                         IdsByName(node_tables, node_firsts, node_ids),
+                         IdsByName(arc_tables, arc_firsts, arc_ids),
+                         instance_by_scope)
+
+
+class ScopedIds(Mapping):
+    """(scope, name) -> the id of a node (or of an arc), as a dict would answer, from one
+    name table per file: a lower graph's table serves all its instances, and no key is
+    made per item (a dict of 100 000 (scope, name) keys is 10 MB)."""
+
+    def __init__(self, instance_by_scope: dict[str, int], tables: list[dict[str, int]],
+                 firsts: list[int], ids: list[int]):
+        self._instance_by_scope = instance_by_scope
+        self._tables = tables           # per instance: name -> place in its file
+        self._firsts = firsts           # per instance: the id of its first node (arc)
+        self._ids = ids
+
+    def __getitem__(self, key: tuple[str, str]) -> int:
+        if isinstance(key, tuple) and len(key) == 2:
+            inst = self._instance_by_scope.get(key[0])
+            if inst is not None:
+                place = self._tables[inst].get(key[1])
+                if place is not None:
+                    return self._ids[self._firsts[inst] + place]
+        raise KeyError(key)
+
+    def __iter__(self) -> Iterator[tuple[str, str]]:
+        for scope, inst in self._instance_by_scope.items():
+            for name in self._tables[inst]:
+                yield scope, name
+
+    def __len__(self) -> int:
+        return sum(map(len, self._tables))
+
+
+class IdsByName(Mapping):
+    """name -> the ids of the nodes (or arcs) of that name in every instance, in id order,
+    as a dict of lists would answer. A name's list is made when it is first asked for
+    (most never are) from the file tables."""
+
+    def __init__(self, tables: list[dict[str, int]], firsts: list[int], ids: list[int]):
+        # file table -> the first ids of its instances; files in the order of their first
+        # instance, as names first appear in id order
+        self._files: dict[int, tuple[dict[str, int], list[int]]] = {}
+        for table, first in zip(tables, firsts):
+            self._files.setdefault(id(table), (table, []))[1].append(first)
+        self._ids = ids
+        self._made: dict[str, list[int]] = {}
+        self._count: Optional[int] = None
+
+    def __getitem__(self, name: str) -> list[int]:
+        made = self._made.get(name)
+        if made is not None:
+            return made
+        found: list[int] = []
+        sources = 0
+        for table, firsts in self._files.values():
+            place = table.get(name)
+            if place is not None:
+                ids = self._ids
+                found += [ids[first + place] for first in firsts]
+                sources += 1
+        if not found:
+            raise KeyError(name)
+        if sources > 1:
+            found.sort()
+        return self._made.setdefault(name, found)
+
+    def __iter__(self) -> Iterator[str]:
+        seen: set[str] = set()
+        for table, _ in self._files.values():
+            for name in table:
+                if name not in seen:
+                    seen.add(name)
+                    yield name
+
+    def __len__(self) -> int:
+        if self._count is None:
+            self._count = len(set().union(*(table for table, _ in self._files.values())))
+        return self._count
+
+
+# Loading makes a record per node and arc (120 000 for a 10 000-leg hierarchical table).
+# The __init__ of a frozen dataclass sets each field through object.__setattr__; setting
+# the slots through their descriptors makes the same record in half the time.
+_set_node = tuple(Node.__dict__[f].__set__
+                  for f in ('id', 'instance', 'name', 'cost', 'producers', 'users'))
+_set_arc = tuple(HyperArc.__dict__[f].__set__
+                 for f in ('id', 'instance', 'name', 'parent', 'children', 'cost', 'lower'))
+
+
+def _new_node(id: int, instance: int, name: str, cost: Cost, producers: tuple[int, ...],
+              users: tuple[int, ...], _set=_set_node, _new=object.__new__) -> Node:
+    """Node(id, instance, name, cost, producers, users), made faster (see above)."""
+    node = _new(Node)
+    set_id, set_instance, set_name, set_cost, set_producers, set_users = _set
+    set_id(node, id)
+    set_instance(node, instance)
+    set_name(node, name)
+    set_cost(node, cost)
+    set_producers(node, producers)
+    set_users(node, users)
+    return node
+
+
+def _new_arc(id: int, instance: int, name: str, parent: int, children: tuple[int, ...],
+             cost: Cost, lower: Optional[int], _set=_set_arc, _new=object.__new__
+             ) -> HyperArc:
+    """HyperArc(id, instance, name, parent, children, cost, lower), made faster."""
+    arc = _new(HyperArc)
+    set_id, set_instance, set_name, set_parent, set_children, set_cost, set_lower = _set
+    set_id(arc, id)
+    set_instance(arc, instance)
+    set_name(arc, name)
+    set_parent(arc, parent)
+    set_children(arc, children)
+    set_cost(arc, cost)
+    set_lower(arc, lower)
+    return arc
 
 
 @contextlib.contextmanager

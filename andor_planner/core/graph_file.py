@@ -9,13 +9,22 @@ The grammar is the reference's (whitespace-separated tokens, line breaks carry n
 Extensions: ``#`` comments, blank lines. Line shapes are used only to explain a broken file
 well (a count that does not match what is listed, the legacy 4-field arc header); a file that
 follows the grammar parses the same whatever its line breaks.
+
+Two readers give the same description: a fast one for a file laid out one record per line
+(what every tool writes), and the general parser for anything else, which also explains
+every problem. Words are numbered in file order (the header's are 0, 1 and 2; node k's name
+is word 3 + 2k and its cost the next one); a word's line and column are worked out from its
+number only when a message needs them.
 """
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass
 from fractions import Fraction
+from itertools import accumulate, chain, islice
+from operator import itemgetter
 import re
-from typing import Container, Iterator, NamedTuple, Optional, Union
+from typing import Callable, Container, Iterator, NamedTuple, Optional, Union
 
 from .file_access import FileRefused, read_regular_file
 from .problems import ERROR, Problem, quoted, WARNING
@@ -32,12 +41,20 @@ _INT = re.compile(r'[0-9]+\Z')
 _DECIMAL = re.compile(r'([0-9]+\.[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\Z|[0-9]+[eE][+-]?[0-9]+\Z')
 _NEGATIVE = re.compile(r'-([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\Z')
 _EXPONENT = re.compile(r'[eE]([+-]?[0-9]+)\Z')
+#: A comment: from '#' to the end of its line (only '\n' ends a line, see `tokenize`).
+_COMMENT = re.compile(r'#[^\n]*')
 
 #: Longest number (cost or count) a file may hold, and the largest decimal exponent. Beyond
 #: them a number is out of range: Python refuses to convert ints of more than 4300 digits,
 #: and expanding a cost such as 1e999999999 exactly would take hours.
 MAX_NUMBER_LENGTH = 30
 MAX_EXPONENT = 30
+
+#: Word numbers: the header's words, a node's first word, and the fields of an arc header
+#: counted from the arc's name (LOWER is absent in the legacy 4-field header).
+HEADER_NAME, HEADER_COUNT, HEADER_ROOT = 0, 1, 2
+FIRST_NODE_WORD = 3
+ARC_NAME, ARC_COUNT, ARC_PARENT, ARC_COST, ARC_LOWER = range(5)
 
 
 class Token(NamedTuple):
@@ -48,42 +65,146 @@ class Token(NamedTuple):
     column: int
 
 
-@dataclass(frozen=True, slots=True)
-class NodeDecl:
+class NodeDecl(NamedTuple):
+    """One node line: its name and own cost."""
+
     name: str
     cost: Cost
-    token: Token
 
 
-@dataclass(frozen=True, slots=True)
-class ArcDecl:
+class ArcDecl(NamedTuple):
+    """One hyper-arc: its header's fields and its children's names."""
+
     name: str
     parent: str
     cost: Cost
     lower: Optional[str]
     children: tuple[str, ...]
-    token: Token
-    parent_token: Token
-    cost_token: Token
-    lower_token: Optional[Token]
-    child_tokens: tuple[Token, ...]
-
-    @property
-    def is_human_named(self) -> bool:  # pragma: no cover - convenience for readers
-        return self.name.endswith('_human')
 
 
-@dataclass(frozen=True, slots=True)
+class WordPlaces:
+    """Line and column of a file's words by number, worked out on first use and only as
+    far into the file as asked (a file without problems never needs one).
+
+    The same rules as `tokenize`: only '\\n' ends a line, '#' starts a comment, words are
+    separated by whitespace, columns are 1-based."""
+
+    def __init__(self, text: str):
+        self._text = text
+        self._first_word: list[int] = []   # per line scanned: the number of its first word
+        self._line_start: list[int] = []   # per line scanned: the offset of its first char
+        self._words = 0                      # words on the lines scanned
+        self._next = 0                       # offset of the first line not scanned
+
+    def _line(self, index: int) -> tuple[int, str]:
+        """(0-based line number, its text without comment) of the line holding word index."""
+        text = self._text
+        while self._words <= index and self._next <= len(text):
+            end = text.find('\n', self._next)
+            if end < 0:
+                end = len(text)
+            self._first_word.append(self._words)
+            self._line_start.append(self._next)
+            self._words += len(_uncommented(text[self._next:end]).split())
+            self._next = end + 1
+        # The last line starting at or before the word: blank lines before it start with
+        # the same word number, and come first.
+        at = bisect_right(self._first_word, index) - 1
+        start = self._line_start[at]
+        end = text.find('\n', start)
+        return at, _uncommented(text[start:end if end >= 0 else len(text)])
+
+    def token(self, index: int) -> Token:
+        """The word numbered `index`, with its line and column."""
+        at, line = self._line(index)
+        column = 0
+        for n, word in enumerate(line.split(), start=self._first_word[at]):
+            column = line.index(word, column)
+            if n == index:
+                return Token(word, at + 1, column + 1)
+            column += len(word)
+        raise IndexError(index)
+
+
+def _uncommented(line: str) -> str:
+    hash_at = line.find('#')
+    return line if hash_at < 0 else line[:hash_at]
+
+
+@dataclass(slots=True, eq=False)
+class IndexedGraph:
+    """One clean file's graph by place: node k is the k-th node line, arc i the i-th arc.
+
+    Worked out once per file by the checks, and used by the loader for every instance of
+    the file (a lower graph named by 10 000 arcs is indexed once). Numbers of nodes and of
+    arcs are each one int object per place, shared by every list here."""
+
+    node_index: dict[str, int]          # node name -> place
+    arc_index: dict[str, int]           # arc name -> place
+    root: int
+    parents: list[int]                  # per arc
+    children: list[tuple[int, ...]]     # per arc
+    producers: list[tuple[int, ...]]    # per node: the arcs that have it as parent
+    users: list[tuple[int, ...]]        # per node: the arcs that have it as a child
+    bottom_up: list[int]                # every node, each after its producers' children
+
+
+@dataclass(slots=True, eq=False)
 class GraphDescription:
-    """What one file says, checked on its own (lower graphs are resolved by the loader)."""
+    """What one file says, checked on its own (lower graphs are resolved by the loader).
+
+    Kept by columns, one list per field in file order, not as a record per node and arc:
+    a 10 000-leg table has 80 000 of them, and the loader reads each once. `nodes` and
+    `arcs` give them as records for readers that want those."""
 
     path: str
     name: str
     root: str
-    nodes: tuple[NodeDecl, ...]
-    arcs: tuple[ArcDecl, ...]
-    header_token: Token
-    root_token: Token
+    node_names: list[str]
+    node_costs: list[Cost]
+    arc_names: list[str]
+    arc_parents: list[str]
+    arc_costs: list[Cost]
+    arc_lowers: list[Optional[str]]
+    arc_children: list[tuple[str, ...]]
+    #: token(word number) -> the word with its line and column
+    token: Callable[[int], Token]
+    #: per arc, the number of its name's word; None: one record per line, worked out from
+    #: the children (`arc_word`)
+    arc_first_word: Optional[list[int]] = None
+    #: arcs written in the legacy 4-field form (no LOWER word)
+    legacy_arcs: frozenset[int] = frozenset()
+    #: set by `check_description` when the file has no error
+    indexed: Optional[IndexedGraph] = None
+
+    @property
+    def nodes(self) -> tuple[NodeDecl, ...]:
+        return tuple(map(NodeDecl, self.node_names, self.node_costs))
+
+    @property
+    def arcs(self) -> tuple[ArcDecl, ...]:
+        return tuple(map(ArcDecl, self.arc_names, self.arc_parents, self.arc_costs,
+                         self.arc_lowers, self.arc_children))
+
+    def arc_word(self, arc: int, field: int = ARC_NAME) -> int:
+        """The number of a word of an arc's header (ARC_NAME ... ARC_LOWER)."""
+        if self.arc_first_word is None:
+            # One record per line: the arcs follow the nodes, each 5 words and its children.
+            first = FIRST_NODE_WORD + 2 * len(self.node_names)
+            self.arc_first_word = list(accumulate(
+                (5 + len(c) for c in self.arc_children[:-1]), initial=first))
+        return self.arc_first_word[arc] + field
+
+    def child_word(self, arc: int, k: int) -> int:
+        """The number of the word naming an arc's k-th child."""
+        fields = 4 if arc in self.legacy_arcs else 5
+        return self.arc_word(arc) + fields + k
+
+    def arc_token(self, arc: int, field: int = ARC_NAME) -> Token:
+        return self.token(self.arc_word(arc, field))
+
+    def node_token(self, node: int) -> Token:
+        return self.token(FIRST_NODE_WORD + 2 * node)
 
 
 def parse_cost(text: str) -> Optional[Cost]:
@@ -143,7 +264,81 @@ def tokenize(text: str) -> tuple[list[Token], dict[int, list[int]]]:
     return tokens, by_line
 
 
+def _read_one_record_per_line(text: str, path: str) -> Optional[GraphDescription]:
+    """The description of a file laid out one record per line, or None for any other file.
+
+    That layout: the header on a line of 3 words, one node per line of 2 words (as many as
+    the header declares), then arcs, each a header line of 5 words and as many lines of
+    one word as it declares children, every count and cost readable. The general parser
+    would find no problem in such a file and take every record from its line; here the
+    lines are read directly, without a token record per word. Anything else (another
+    layout, a count or cost that does not read, a line too many or too few) is left to
+    the general parser, which explains what is wrong.
+    """
+    if '#' in text:
+        text_read = _COMMENT.sub('', text)
+    else:
+        text_read = text
+    # The words of each non-blank line, one line at a time.
+    rows = filter(None, map(str.split, text_read.split('\n')))
+    header = next(rows, None)
+    if header is None or len(header) != 3:
+        return None
+    name, count_text, root = header
+    node_count = parse_count(count_text)
+    if node_count is None:
+        return None
+    node_rows = list(islice(rows, node_count))
+    if len(node_rows) < node_count or any(len(row) != 2 for row in node_rows):
+        return None
+    node_costs = _cost_values([row[1] for row in node_rows])
+    if node_costs is None:
+        return None
+    node_names = [row[0] for row in node_rows]
+    del node_rows
+    headers: list[list[str]] = []
+    arc_children: list[tuple[str, ...]] = []
+    counts: dict[str, Optional[int]] = {}      # count word -> value (a file has a few)
+    for row in rows:
+        if len(row) != 5:
+            return None
+        count = counts.get(row[ARC_COUNT])
+        if count is None:
+            count = counts[row[ARC_COUNT]] = parse_count(row[ARC_COUNT])
+            if count is None:
+                return None
+        block = list(islice(rows, count))
+        # Blank lines were dropped, so every row has a word: as many words as rows means
+        # one word on each.
+        if len(block) != count or sum(map(len, block)) != count:
+            return None
+        headers.append(row)
+        arc_children.append(tuple(map(itemgetter(0), block)))
+    if headers:
+        arc_names, _, arc_parents, cost_texts, lowers = map(list, zip(*headers))
+    else:
+        arc_names, arc_parents, cost_texts, lowers = [], [], [], []
+    del headers
+    arc_costs = _cost_values(cost_texts)
+    if arc_costs is None:
+        return None
+    return GraphDescription(path, name, root, node_names, node_costs, arc_names, arc_parents,
+                            arc_costs, [None if w == '-' else w for w in lowers],
+                            arc_children, WordPlaces(text).token)
+
+
+def _cost_values(texts: list[str]) -> Optional[list[Cost]]:
+    """The values of cost words, or None if one does not read. A file repeats a few
+    costs: each is converted once, and every node or arc of that cost shares its value."""
+    value = {text: parse_cost(text) for text in set(texts)}
+    if None in value.values():
+        return None
+    return list(map(value.__getitem__, texts))
+
+
 class _Parser:
+    """The general parser: any line breaks, and every problem explained."""
+
     def __init__(self, text: str, path: str):
         self.path = path
         self.tokens, self.by_line = tokenize(text)
@@ -239,9 +434,12 @@ class _Parser:
                                   f'of nodes; {_count_expected(count_tok.text)} (header: '
                                   '"GRAPH_NAME NUM_NODES ROOT_NAME")')
         nodes = self.parse_nodes(declared, count_tok)
-        arcs = self.parse_arcs(nodes)
-        return GraphDescription(self.path, name_tok.text, root_tok.text, tuple(nodes),
-                                tuple(arcs), name_tok, root_tok)
+        arcs, first_words, legacy = self.parse_arcs(nodes)
+        return GraphDescription(
+            self.path, name_tok.text, root_tok.text, [n.name for n in nodes],
+            [n.cost for n in nodes], [a.name for a in arcs], [a.parent for a in arcs],
+            [a.cost for a in arcs], [a.lower for a in arcs], [a.children for a in arcs],
+            self.tokens.__getitem__, first_words, frozenset(legacy))
 
     def parse_nodes(self, declared: Optional[int], count_tok: Token) -> list[NodeDecl]:
         nodes: list[NodeDecl] = []
@@ -256,8 +454,8 @@ class _Parser:
                                  '"NODE_NAME COST"')
                 return nodes
             cost_tok = self.take()
-            nodes.append(NodeDecl(name.text, self.cost_of(cost_tok, f'node {quoted(name.text)}'),
-                                  name))
+            nodes.append(NodeDecl(name.text, self.cost_of(cost_tok,
+                                                          f'node {quoted(name.text)}')))
         if declared is None:
             return nodes
         if len(nodes) < declared:
@@ -271,8 +469,8 @@ class _Parser:
         while not self.at_end() and self.looks_like_node_line(self.pos) and not (
                 self.looks_like_arc_header(self.pos)):
             name, cost_tok = self.take(), self.take()
-            nodes.append(NodeDecl(name.text, self.cost_of(cost_tok, f'node {quoted(name.text)}'),
-                                  name))
+            nodes.append(NodeDecl(name.text, self.cost_of(cost_tok,
+                                                          f'node {quoted(name.text)}')))
             extra += 1
         if extra:
             self.error(count_tok, f'the header declares {declared} nodes but '
@@ -280,12 +478,17 @@ class _Parser:
                                   f'{declared + extra}')
         return nodes
 
-    def parse_arcs(self, nodes: list[NodeDecl]) -> list[ArcDecl]:
-        """Arcs to the end of the file: a header, then its children, for each."""
+    def parse_arcs(self, nodes: list[NodeDecl]
+                   ) -> tuple[list[ArcDecl], list[int], list[int]]:
+        """Arcs to the end of the file: a header, then its children, for each. Also the
+        number of each arc's first word, and the arcs in the legacy 4-field form."""
         node_names = {n.name for n in nodes}
         arcs: list[ArcDecl] = []
+        first_words: list[int] = []
+        legacy: list[int] = []
         legacy_lines: list[int] = []
         while not self.at_end():
+            start = self.pos
             header = self.parse_arc_header(node_names, legacy_lines)
             if header is None:
                 continue
@@ -300,12 +503,14 @@ class _Parser:
             lower = None
             if lower_tok is not None and lower_tok.text != '-':
                 lower = lower_tok.text
+            if lower_tok is None:
+                legacy.append(len(arcs))
+            first_words.append(start)
             arcs.append(ArcDecl(name.text, parent.text, cost, lower,
-                                tuple(c.text for c in children), name, parent, cost_tok,
-                                lower_tok, tuple(children)))
+                                tuple(c.text for c in children)))
         if legacy_lines:
-            self.report_legacy_headers(legacy_lines, arcs)
-        return arcs
+            self.report_legacy_headers(legacy_lines, arcs, first_words)
+        return arcs, first_words, legacy
 
     def is_legacy_header(self, start: int, rest: Optional[list[Token]],
                          node_names: set[str], legacy_seen: bool) -> bool:
@@ -386,95 +591,165 @@ class _Parser:
                                   f'{declared + extra} are listed; set the count '
                                   f'to {declared + extra}')
 
-    def report_legacy_headers(self, legacy_lines: list[int], arcs: list[ArcDecl]) -> None:
+    def report_legacy_headers(self, legacy_lines: list[int], arcs: list[ArcDecl],
+                              first_words: list[int]) -> None:
         """One error for every 4-field header, with the fix for the first."""
         shown = ', '.join(str(n) for n in legacy_lines[:8])
         more = '' if len(legacy_lines) <= 8 else f' and {len(legacy_lines) - 8} more'
-        self.error(self.tokens[0] if not arcs else arcs[0].token,
+        self.error(self.tokens[0] if not arcs else self.tokens[first_words[0]],
                    f'{len(legacy_lines)} hyper-arc header(s) have 4 fields (the legacy '
                    'format without the LOWER column) at line(s) '
                    f'{shown}{more}; add " -" after the cost on each, e.g. '
                    f'"{arcs[0].name} {len(arcs[0].children)} {arcs[0].parent} '
-                   f'{arcs[0].cost_token.text} -"')
+                   f'{self.tokens[first_words[0] + ARC_COST].text} -"')
 
 
 def check_description(desc: GraphDescription, problems: list[Problem]) -> None:
-    """Checks that need the whole file: names, the root, cycles, and the warnings."""
-    def error(token: Token, message: str) -> None:
-        problems.append(Problem(ERROR, desc.path, token.line, token.column, message))
+    """Checks that need the whole file: names, the root, cycles, and the warnings. A file
+    without error is also indexed (`desc.indexed`), for the loader.
 
-    def warning(token: Token, message: str) -> None:
+    Each check first asks a cheap question of the whole file (any name with ':'? any
+    parent not declared?); only where the answer is not a clean no does it go item by
+    item, in file order, to say where."""
+    def error(word: int, message: str, shift: int = 0) -> None:
+        token = desc.token(word)
+        problems.append(Problem(ERROR, desc.path, token.line, token.column + shift, message))
+
+    def warning(word: int, message: str) -> None:
+        token = desc.token(word)
         problems.append(Problem(WARNING, desc.path, token.line, token.column, message))
 
+    _check_names(desc, error)
+    node_places = list(range(len(desc.node_names)))
+    node_index = _index_by_name(desc, desc.node_names, node_places, _node_word, 'node', error)
+    if desc.root not in node_index:
+        error(HEADER_ROOT, f'the root {quoted(desc.root)} named in the header is not declared '
+                           'as a node; add "' + desc.root + ' 0" to the node list')
+    arc_places = list(range(len(desc.arc_names)))
+    arc_index = _index_by_name(desc, desc.arc_names, arc_places, desc.arc_word, 'hyper-arc',
+                               error)
+    _check_arc_ends(desc, node_index, error)
+    if any(p.is_error and p.file == desc.path for p in problems):
+        return
+    indexed = _index(desc, node_index, arc_index, node_places, arc_places)
+    if len(indexed.bottom_up) < len(node_places):
+        # Some nodes never became ready: they are on a cycle or above one.
+        _check_cycles(desc, error)
+        return
+    desc.indexed = indexed
+    _check_unreachable(desc, indexed, warning)
+    _check_shared_children(desc, indexed, warning)
+
+
+def _node_word(node: int) -> int:
+    return FIRST_NODE_WORD + 2 * node
+
+
+def _check_names(desc: GraphDescription, error) -> None:
+    names = list(chain((desc.name,), desc.node_names, desc.arc_names))
+    joined = ''.join(names)
+    if (':' not in joined and ' ' not in joined and joined.isprintable()
+            and max(map(len, names)) <= MAX_NAME_LENGTH):
+        return
     # ':' separates the parts of a scope (TableAssembly:h1:ConnectLegPlate) and of the
     # scope:name form next_action carries; a name holding one could not be told apart.
-    named = [(desc.header_token, 'graph')] + [(n.token, 'node') for n in desc.nodes] + [
-        (a.token, 'hyper-arc') for a in desc.arcs]
-    for token, what in named:
-        if ':' in token.text:
-            error(token, f'{what} name {quoted(token.text)} contains ":", which separates '
-                         'graph scopes; use another character such as "_"')
-        _check_reportable(token, what, error)
-    first_node: dict[str, NodeDecl] = _index_by_name(desc.nodes, 'node', error)
-    if desc.root not in first_node:
-        error(desc.root_token, f'the root {quoted(desc.root)} named in the header is not declared '
-                               'as a node; add "' + desc.root + ' 0" to the node list')
-    _index_by_name(desc.arcs, 'hyper-arc', error)
-    for arc in desc.arcs:
-        if arc.parent not in first_node:
-            error(arc.parent_token, f'hyper-arc {quoted(arc.name)} has parent '
-                                    f'{quoted(arc.parent)}, '
-                                    'which is not a declared node' + _hint(arc.parent,
-                                                                           first_node))
-        seen: set[str] = set()
-        for child, token in zip(arc.children, arc.child_tokens):
-            if child not in first_node:
-                error(token, f'hyper-arc {quoted(arc.name)} has child {quoted(child)}, '
-                             'which is not a '
-                             'declared node' + _hint(child, first_node))
-            elif child in seen:
-                error(token, f'hyper-arc {quoted(arc.name)} lists child {quoted(child)} twice')
-            elif child == arc.parent:
-                error(token, f'hyper-arc {quoted(arc.name)} has {quoted(child)} as both '
-                             'parent and '
-                             f'child (cycle: {child} -> {arc.name} -> {child})')
-            seen.add(child)
-    if any(p.is_error and p.file == desc.path for p in problems):
-        return
-    _check_cycles(desc, error)
-    if any(p.is_error and p.file == desc.path for p in problems):
-        return
-    _check_unreachable(desc, first_node, warning)
-    _check_shared_children(desc, first_node, warning)
+    named = [(HEADER_NAME, desc.name, 'graph')] + [
+        (_node_word(k), name, 'node') for k, name in enumerate(desc.node_names)] + [
+        (desc.arc_word(i), name, 'hyper-arc') for i, name in enumerate(desc.arc_names)]
+    for word, text, what in named:
+        if ':' in text:
+            error(word, f'{what} name {quoted(text)} contains ":", which separates '
+                        'graph scopes; use another character such as "_"')
+        _check_reportable(word, text, what, error)
 
 
-def _check_reportable(token: Token, what: str, error) -> None:
+def _check_reportable(word: int, text: str, what: str, error) -> None:
     """A name no report could carry is an error here, not a run that cannot go on: the
     rule is the report path's (reports.py), the place the character's own."""
-    if len(token.text) > MAX_NAME_LENGTH:
-        error(token, f'{what} name {quoted(token.text)} is {len(token.text)} characters '
-                     f'long; a report names an item in at most {MAX_NAME_LENGTH}, so it '
-                     'could never be reported: shorten it')
+    if len(text) > MAX_NAME_LENGTH:
+        error(word, f'{what} name {quoted(text)} is {len(text)} characters '
+                    f'long; a report names an item in at most {MAX_NAME_LENGTH}, so it '
+                    'could never be reported: shorten it')
         return
-    at = unprintable_at(token.text)
+    at = unprintable_at(text)
     if at is not None:
-        error(Token(token.text, token.line, token.column + at),
-              f'{what} name {quoted(token.text)} contains '
-              f'{describe_character(token.text[at])}, which a report cannot carry (names '
-              'are printable, without spaces or control characters): delete the character '
-              f'or rename the {what}')
+        error(word, f'{what} name {quoted(text)} contains '
+                    f'{describe_character(text[at])}, which a report cannot carry (names '
+                    'are printable, without spaces or control characters): delete the '
+                    f'character or rename the {what}', shift=at)
 
 
-def _index_by_name(decls, what: str, error) -> dict:
-    """Name -> first declaration; every later declaration of a name is an error."""
-    first: dict = {}
-    for decl in decls:
-        if decl.name in first:
-            error(decl.token, f'{what} {quoted(decl.name)} is declared twice (first at line '
-                              f'{first[decl.name].token.line}); rename one of them')
+def _index_by_name(desc: GraphDescription, names: list[str], places: list[int],
+                   word_of: Callable[[int], int], what: str, error) -> dict[str, int]:
+    """Name -> place of its first declaration; every later declaration of a name is an
+    error."""
+    first = dict(zip(names, places))
+    if len(first) == len(names):
+        return first
+    first = {}
+    for place, name in zip(places, names):
+        if name in first:
+            error(word_of(place), f'{what} {quoted(name)} is declared twice (first at line '
+                                  f'{desc.token(word_of(first[name])).line}); rename one of '
+                                  'them')
         else:
-            first[decl.name] = decl
+            first[name] = place
     return first
+
+
+def _check_arc_ends(desc: GraphDescription, known: dict[str, int], error) -> None:
+    """Every arc's parent and children are declared nodes, no child twice, none the
+    parent."""
+    parents, children = desc.arc_parents, desc.arc_children
+    if (known.keys() >= set(parents) and known.keys() >= set(chain.from_iterable(children))
+            and not any(parent in kids or (len(kids) > 1 and len(set(kids)) < len(kids))
+                        for parent, kids in zip(parents, children))):
+        return
+    for i, (name, parent, kids) in enumerate(zip(desc.arc_names, parents, children)):
+        if parent not in known:
+            error(desc.arc_word(i, ARC_PARENT),
+                  f'hyper-arc {quoted(name)} has parent {quoted(parent)}, '
+                  'which is not a declared node' + _hint(parent, known))
+        seen: set[str] = set()
+        for k, child in enumerate(kids):
+            word = desc.child_word(i, k)
+            if child not in known:
+                error(word, f'hyper-arc {quoted(name)} has child {quoted(child)}, '
+                            'which is not a declared node' + _hint(child, known))
+            elif child in seen:
+                error(word, f'hyper-arc {quoted(name)} lists child {quoted(child)} twice')
+            elif child == parent:
+                error(word, f'hyper-arc {quoted(name)} has {quoted(child)} as both '
+                            f'parent and child (cycle: {child} -> {name} -> {child})')
+            seen.add(child)
+
+
+def _index(desc: GraphDescription, node_index: dict[str, int], arc_index: dict[str, int],
+           node_places: list[int], arc_places: list[int]) -> IndexedGraph:
+    """The file's graph by place (its names all resolve: checked before)."""
+    place_of = node_index.__getitem__
+    parents = list(map(place_of, desc.arc_parents))
+    children = [tuple(map(place_of, kids)) for kids in desc.arc_children]
+    producers: list[list[int]] = [[] for _ in node_places]
+    users: list[list[int]] = [[] for _ in node_places]
+    pending = [0] * len(node_places)    # per node: children of its producers not yet ready
+    for arc, parent, kids in zip(arc_places, parents, children):
+        producers[parent].append(arc)
+        pending[parent] += len(kids)
+        for child in kids:
+            users[child].append(arc)
+    # Bottom-up order (Kahn's): a node is ready once all its producers' children are.
+    # Nodes on or above a cycle never are.
+    ready = [node for node in node_places if not pending[node]]
+    for node in ready:          # the list grows while it is walked
+        for arc in users[node]:
+            parent = parents[arc]
+            pending[parent] -= 1
+            if not pending[parent]:
+                ready.append(parent)
+    return IndexedGraph(node_index, arc_index, node_index.get(desc.root, 0), parents,
+                        children, list(map(tuple, producers)), list(map(tuple, users)),
+                        ready)
 
 
 def producers_by_parent(desc: GraphDescription) -> dict[str, list[ArcDecl]]:
@@ -518,7 +793,7 @@ def _check_cycles(desc: GraphDescription, error) -> None:
     # Edges run parent -> arc -> child; a cycle means a state is needed to build itself.
     state: dict[str, int] = {}
     reported: set[frozenset] = set()
-    for start in (n.name for n in desc.nodes):
+    for start in desc.node_names:
         if state.get(start):
             continue
         stack: list[tuple[str, list]] = [(start, _edges(start, producers))]
@@ -540,9 +815,10 @@ def _check_cycles(desc: GraphDescription, error) -> None:
                 key = frozenset(cycle)
                 if key not in reported:
                     reported.add(key)
-                    first = min((a for a in desc.arcs if a.name in cycle[1::2]),
-                                key=lambda a: a.token.line)
-                    error(first.token, 'cycle: ' + ' -> '.join(reversed(cycle))
+                    on_cycle = cycle[1::2]
+                    first = min((i for i, name in enumerate(desc.arc_names)
+                                 if name in on_cycle), key=lambda i: desc.arc_token(i).line)
+                    error(desc.arc_word(first), 'cycle: ' + ' -> '.join(reversed(cycle))
                           + '; a state cannot be needed to produce itself')
             elif not state.get(child):
                 state[child] = 1
@@ -555,68 +831,80 @@ def _edges(node: str, producers: dict[str, list[ArcDecl]]) -> list:
             reversed(arc.children)]
 
 
-def _check_unreachable(desc: GraphDescription, nodes: dict[str, NodeDecl], warning) -> None:
-    producers = producers_by_parent(desc)
-    reached = {desc.root}
-    todo = [desc.root]
+def _check_unreachable(desc: GraphDescription, indexed: IndexedGraph, warning) -> None:
+    producers, children = indexed.producers, indexed.children
+    reached = [False] * len(desc.node_names)
+    reached[indexed.root] = True
+    todo = [indexed.root]
     while todo:
-        for arc in producers.get(todo.pop(), ()):
-            for child in arc.children:
-                if child not in reached:
-                    reached.add(child)
+        for arc in producers[todo.pop()]:
+            for child in children[arc]:
+                if not reached[child]:
+                    reached[child] = True
                     todo.append(child)
-    for node in desc.nodes:
-        if node.name not in reached:
-            warning(node.token, f'node {quoted(node.name)} is not reachable from the root '
-                                f'{quoted(desc.root)} by any hyper-arc; no solution uses it')
+    if all(reached):
+        return
+    for node, name in enumerate(desc.node_names):
+        if not reached[node]:
+            warning(_node_word(node), f'node {quoted(name)} is not reachable from the root '
+                                      f'{quoted(desc.root)} by any hyper-arc; no solution '
+                                      'uses it')
 
 
-def _check_shared_children(desc: GraphDescription, nodes: dict[str, NodeDecl],
-                           warning) -> None:
+def _check_shared_children(desc: GraphDescription, indexed: IndexedGraph, warning) -> None:
     """Warn where one solution can need a node twice (it can be consumed only once).
 
     That happens exactly when two children of one arc share a descendant: the top-most
     shared node then has a different consuming arc on each side.
     """
-    if len(desc.nodes) > MAX_NODES_SHARED_CHECK:
+    names = desc.node_names
+    if len(names) > MAX_NODES_SHARED_CHECK:
         # Descendant sets are bit sets of every node: quadratic memory on long chains.
-        warning(desc.header_token, f'the file has {len(desc.nodes)} nodes; the check for '
-                                   'nodes needed twice in one solution was skipped (it runs '
-                                   f'up to {MAX_NODES_SHARED_CHECK} nodes per file)')
+        warning(HEADER_NAME, f'the file has {len(names)} nodes; the check for '
+                             'nodes needed twice in one solution was skipped (it runs '
+                             f'up to {MAX_NODES_SHARED_CHECK} nodes per file)')
         return
-    order = {n.name: i for i, n in enumerate(desc.nodes)}
-    producers = producers_by_parent(desc)
-    below: dict[str, int] = {}
-
-    def descendants(name: str) -> int:
-        for top in bottom_up(name, producers, below):
-            bits = 1 << order[top]
-            for a in producers.get(top, ()):
-                for c in a.children:
-                    bits |= below[c]
-            below[top] = bits
-        return below[name]
-
-    warned: set[str] = set()
-    for arc in desc.arcs:
-        sets = [descendants(c) for c in arc.children]
+    producers, children = indexed.producers, indexed.children
+    if all(len(kids) < 2 for kids in children):
+        return
+    below = [0] * len(names)     # per node: the bit set of itself and every node below it
+    for node in indexed.bottom_up:
+        bits = 1 << node
+        for arc in producers[node]:
+            for child in children[arc]:
+                bits |= below[child]
+        below[node] = bits
+    warned: set[int] = set()
+    for arc, kids in enumerate(children):
+        sets = [below[c] for c in kids]
         for i in range(len(sets)):
             for j in range(i + 1, len(sets)):
                 common = sets[i] & sets[j]
                 if not common:
                     continue
-                shared = [n.name for n in desc.nodes if common >> order[n.name] & 1]
+                shared = _members(common)
                 top = next((s for s in shared if not any(
-                    below[o] >> order[s] & 1 for o in shared if o != s)), shared[0])
+                    below[o] >> s & 1 for o in shared if o != s)), shared[0])
                 if top in warned:
                     continue
                 warned.add(top)
-                warning(arc.token, f'node {quoted(top)} can be needed twice in one solution: '
-                                   f'both children {quoted(arc.children[i])} and '
-                                   f'{quoted(arc.children[j])} of hyper-arc '
-                                   f'{quoted(arc.name)} can '
-                                   f'require it, but a node is consumed by the first arc '
-                                   'that uses it, so the other can never run')
+                warning(desc.arc_word(arc),
+                        f'node {quoted(names[top])} can be needed twice in one solution: '
+                        f'both children {quoted(names[kids[i]])} and '
+                        f'{quoted(names[kids[j]])} of hyper-arc '
+                        f'{quoted(desc.arc_names[arc])} can '
+                        f'require it, but a node is consumed by the first arc '
+                        'that uses it, so the other can never run')
+
+
+def _members(bits: int) -> list[int]:
+    """The places set in a bit set, lowest first."""
+    members = []
+    while bits:
+        lowest = bits & -bits
+        members.append(lowest.bit_length() - 1)
+        bits ^= lowest
+    return members
 
 
 #: The second word of a graph file is its number of nodes. A file whose second word does
@@ -640,12 +928,15 @@ def _not_a_graph_file(tokens: list[Token], path: str) -> Optional[Problem]:
 def parse_graph_text(text: str, path: str) -> tuple[Optional[GraphDescription], list[Problem]]:
     """Parse and check one file's text. Returns the description (None if unusable) and
     every problem found; the description must not be used when there are errors."""
-    parser = _Parser(text, path)
-    foreign = _not_a_graph_file(parser.tokens, path)
-    if foreign is not None:
-        return None, [foreign]
-    desc = parser.parse()
-    problems = parser.problems
+    desc = _read_one_record_per_line(text, path)
+    problems: list[Problem] = []
+    if desc is None:
+        parser = _Parser(text, path)
+        foreign = _not_a_graph_file(parser.tokens, path)
+        if foreign is not None:
+            return None, [foreign]
+        desc = parser.parse()
+        problems = parser.problems
     if desc is not None:
         check_description(desc, problems)
     return desc, problems
