@@ -12,11 +12,13 @@ from dataclasses import dataclass, field
 import gc
 import hashlib
 import os
+import stat
 from itertools import repeat
 from typing import Iterator, Optional
 
-from .costs import format_cost, static_best_cost
+from .costs import arc_value, format_cost, node_value
 from .graph_file import ARC_COST, ARC_LOWER, Cost, GraphDescription, read_graph_file
+from .items import INF
 from .problems import ERROR, GraphLoadError, Problem, quoted, WARNING
 from .reports import MAX_SCOPE_LENGTH
 
@@ -114,6 +116,35 @@ def _inside(path: str, folder: str) -> bool:
     return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
 
 
+def _least_cost(desc: GraphDescription, arc_cost: list[Optional[Cost]]) -> Optional[Cost]:
+    """Least cost of a solution of one clean file from its initial state, as the planner
+    counts it (`costs.static_best_cost`, here by place over the file's indexed graph);
+    `arc_cost` gives each arc's cost (a refined arc: its lower graph's; None: cannot be
+    done)."""
+    g = desc.indexed
+    own = desc.node_costs
+    value: list = [None] * len(own)
+    for node in g.bottom_up:
+        makers = g.producers[node]
+        if not makers:
+            value[node] = own[node]
+            continue
+        best_arc = min(arc_value(INF if arc_cost[arc] is None else arc_cost[arc],
+                                 [value[child] for child in g.children[arc]])
+                       for arc in makers)
+        value[node] = node_value(own[node], best_arc)
+    best = value[g.root]
+    return None if best == INF else best
+
+
+def _there(path: str) -> bool:
+    """Whether something that is not a folder is at `path`."""
+    try:
+        return not stat.S_ISDIR(os.stat(path).st_mode)
+    except (OSError, ValueError):
+        return False
+
+
 class _Loader:
     def __init__(self, top_path: str, allow_outside: bool = False):
         # Files are keyed by absolute path (so no file is read twice under two names) and
@@ -131,6 +162,7 @@ class _Loader:
         self._found: dict[tuple[str, str], str] = {}
         self._refined: dict[str, list[tuple[int, str]]] = {}
         self._shown: dict[str, str] = {}
+        self._real_folders: dict[str, str] = {}
 
     def display(self, path: str) -> str:
         """A path as messages show it: relative to the current folder when the user gave a
@@ -148,8 +180,17 @@ class _Loader:
         Judged before the file is opened, so a file outside is never read."""
         if self.allow_outside:
             return True
-        return _inside(path, self.top_dir) and _inside(os.path.realpath(path),
-                                                       self._real_top_dir)
+        return _inside(path, self.top_dir) and _inside(self._real(path), self._real_top_dir)
+
+    def _real(self, path: str) -> str:
+        """os.path.realpath(path) of a normalised absolute path, each folder resolved once
+        (the lower graphs of a hierarchy sit in a few folders)."""
+        folder, name = os.path.split(path)
+        real_folder = self._real_folders.get(folder)
+        if real_folder is None:
+            real_folder = self._real_folders[folder] = os.path.realpath(folder)
+        real = os.path.join(real_folder, name)
+        return os.path.realpath(real) if os.path.islink(real) else real
 
     def read_all(self) -> None:
         todo = [self.top_path]
@@ -182,14 +223,13 @@ class _Loader:
         if key in self._found:        # a table's legs all name one file: look once
             return self._found[key]
         tried = _candidates(lower, including_dir, self.top_dir)
-        allowed = [p for p in tried if self.within_bounds(p)]
         # Anything that is there and not a folder: a pipe or a device is then refused by
         # the reader, with the reason, rather than reported missing.
-        found = next((p for p in allowed if os.path.exists(p) and not os.path.isdir(p)),
-                     None)
+        found = next((p for p in tried if self.within_bounds(p) and _there(p)), None)
         if found is not None:
             self._found[key] = found
             return found
+        allowed = [p for p in tried if self.within_bounds(p)]
         tok = desc.arc_token(arc, ARC_LOWER)
         name = quoted(lower)
         arc_name = desc.arc_names[arc]
@@ -363,10 +403,9 @@ class _Loader:
                 if pending:              # an include cycle (already reported as an error)
                     best[top] = None
                     continue
-                arc_cost = {name: best[lower] if lower else cost
-                            for name, cost, lower in zip(desc.arc_names, desc.arc_costs,
-                                                         lowers)}
-                best[top] = static_best_cost(desc, arc_cost)
+                arc_cost = [best[lower] if lower else cost
+                            for cost, lower in zip(desc.arc_costs, lowers)]
+                best[top] = _least_cost(desc, arc_cost)
             return best[path]
 
         for path, desc in self.descs.items():

@@ -22,7 +22,7 @@ from bisect import bisect_right
 from dataclasses import dataclass
 from fractions import Fraction
 from itertools import accumulate, chain, islice
-from operator import itemgetter
+from operator import add, itemgetter
 import re
 from typing import Callable, Container, Iterator, NamedTuple, Optional, Union
 
@@ -96,23 +96,38 @@ class WordPlaces:
         self._words = 0                      # words on the lines scanned
         self._next = 0                       # offset of the first line not scanned
 
+    #: Lines are scanned in blocks of about this many characters (a block ends at a line
+    #: end): a small file at once, a large one only as far as the words asked for.
+    BLOCK = 16384
+
+    def _scan_block(self) -> None:
+        text = self._text
+        end = text.find('\n', self._next + self.BLOCK)
+        stop = len(text) if end < 0 else end
+        block = text[self._next:stop]
+        lines = block.split('\n')
+        if '#' in block:
+            words = map(str.split, _COMMENT.sub('', block).split('\n'))
+        else:
+            words = map(str.split, lines)
+        first = list(accumulate(map(len, words), initial=self._words))
+        self._words = first.pop()
+        self._first_word += first
+        # A line starts after the lines before it and their line ends.
+        self._line_start += map(add, accumulate(map(len, lines), initial=self._next),
+                                range(len(lines)))
+        self._next = stop + 1
+
     def _line(self, index: int) -> tuple[int, str]:
         """(0-based line number, its text without comment) of the line holding word index."""
-        text = self._text
-        while self._words <= index and self._next <= len(text):
-            end = text.find('\n', self._next)
-            if end < 0:
-                end = len(text)
-            self._first_word.append(self._words)
-            self._line_start.append(self._next)
-            self._words += len(_uncommented(text[self._next:end]).split())
-            self._next = end + 1
+        while self._words <= index and self._next <= len(self._text):
+            self._scan_block()
         # The last line starting at or before the word: blank lines before it start with
         # the same word number, and come first.
         at = bisect_right(self._first_word, index) - 1
         start = self._line_start[at]
-        end = text.find('\n', start)
-        return at, _uncommented(text[start:end if end >= 0 else len(text)])
+        end = self._text.find('\n', start)
+        return at, _uncommented(self._text[start:end if end >= 0 else len(self._text)])
 
     def token(self, index: int) -> Token:
         """The word numbered `index`, with its line and column."""
