@@ -295,7 +295,7 @@ def _read_one_record_per_line(text: str, path: str) -> Optional[GraphDescription
     else:
         text_read = text
     # The words of each non-blank line, one line at a time.
-    rows = filter(None, map(str.split, text_read.split('\n')))
+    rows = filter(None, map(str.split, _lines(text_read)))
     header = next(rows, None)
     if header is None or len(header) != 3:
         return None
@@ -311,35 +311,58 @@ def _read_one_record_per_line(text: str, path: str) -> Optional[GraphDescription
         return None
     node_names = [row[0] for row in node_rows]
     del node_rows
-    headers: list[list[str]] = []
+    # Parent and child words are replaced by their node's name: one string per name, not
+    # one per mention (a 10 000-leg table names its nodes 130 000 times in arcs).
+    canonical = dict(zip(node_names, node_names)).get
+    arc_names: list[str] = []
+    arc_parents: list[str] = []
+    arc_costs: list[Cost] = []
+    arc_lowers: list[Optional[str]] = []
     arc_children: list[tuple[str, ...]] = []
-    counts: dict[str, Optional[int]] = {}      # count word -> value (a file has a few)
+    # count and cost words -> values: a file repeats a few, and each node or arc of one
+    # cost shares its value
+    counts: dict[str, Optional[int]] = {}
+    costs: dict[str, Optional[Cost]] = {}
     for row in rows:
         if len(row) != 5:
             return None
-        count = counts.get(row[ARC_COUNT])
+        arc, count_text, parent, cost_text, lower = row
+        count = counts.get(count_text)
         if count is None:
-            count = counts[row[ARC_COUNT]] = parse_count(row[ARC_COUNT])
+            count = counts[count_text] = parse_count(count_text)
             if count is None:
+                return None
+        cost = costs.get(cost_text)
+        if cost is None:
+            cost = costs[cost_text] = parse_cost(cost_text)
+            if cost is None:
                 return None
         block = list(islice(rows, count))
         # Blank lines were dropped, so every row has a word: as many words as rows means
         # one word on each.
         if len(block) != count or sum(map(len, block)) != count:
             return None
-        headers.append(row)
-        arc_children.append(tuple(map(itemgetter(0), block)))
-    if headers:
-        arc_names, _, arc_parents, cost_texts, lowers = map(list, zip(*headers))
-    else:
-        arc_names, arc_parents, cost_texts, lowers = [], [], [], []
-    del headers
-    arc_costs = _cost_values(cost_texts)
-    if arc_costs is None:
-        return None
+        arc_names.append(arc)
+        arc_parents.append(canonical(parent, parent))
+        arc_costs.append(cost)
+        arc_lowers.append(None if lower == '-' else lower)
+        words = list(map(itemgetter(0), block))
+        arc_children.append(tuple(map(canonical, words, words)))
     return GraphDescription(path, name, root, node_names, node_costs, arc_names, arc_parents,
-                            arc_costs, [None if w == '-' else w for w in lowers],
-                            arc_children, WordPlaces(text).token)
+                            arc_costs, arc_lowers, arc_children, WordPlaces(text).token)
+
+
+def _lines(text: str, block: int = 1 << 16) -> Iterator[str]:
+    """text.split('\n'), a block of about `block` characters at a time (every line of a
+    10 000-leg table at once would be 12 MB)."""
+    start = 0
+    while True:
+        end = text.find('\n', start + block)
+        if end < 0:
+            yield from text[start:].split('\n')
+            return
+        yield from text[start:end].split('\n')
+        start = end + 1
 
 
 def _cost_values(texts: list[str]) -> Optional[list[Cost]]:
