@@ -513,14 +513,24 @@ class ScopedIds(Mapping):
         self._firsts = firsts           # per instance: the id of its first node (arc)
         self._ids = ids
 
-    def __getitem__(self, key: tuple[str, str]) -> int:
+    def get(self, key: tuple[str, str], default=None):
+        """The id, or `default` (the planner looks up every report's item here)."""
         if isinstance(key, tuple) and len(key) == 2:
             inst = self._instance_by_scope.get(key[0])
             if inst is not None:
                 place = self._tables[inst].get(key[1])
                 if place is not None:
                     return self._ids[self._firsts[inst] + place]
-        raise KeyError(key)
+        return default
+
+    def __getitem__(self, key: tuple[str, str]) -> int:
+        found = self.get(key)
+        if found is None:
+            raise KeyError(key)
+        return found
+
+    def __contains__(self, key: object) -> bool:
+        return self.get(key) is not None
 
     def __iter__(self) -> Iterator[tuple[str, str]]:
         for scope, inst in self._instance_by_scope.items():
