@@ -21,6 +21,7 @@ from __future__ import annotations
 from bisect import bisect_right
 from dataclasses import dataclass
 from fractions import Fraction
+from functools import lru_cache
 from itertools import accumulate, chain, islice
 from operator import add, itemgetter
 import re
@@ -224,8 +225,19 @@ class GraphDescription:
 
 def parse_cost(text: str) -> Optional[Cost]:
     """Return the exact value of a cost token (int, or Fraction for decimals), else None."""
-    if len(text) > MAX_NUMBER_LENGTH:
-        return None
+    return None if len(text) > MAX_NUMBER_LENGTH else _cost_value(text)
+
+
+def parse_count(text: str) -> Optional[int]:
+    """Return a count token's value (a positive integer in range), else None."""
+    return None if len(text) > MAX_NUMBER_LENGTH else _count_value(text)
+
+
+# Numbers (never longer than MAX_NUMBER_LENGTH here) are read through a cache: files repeat
+# a few costs and counts, and every node or arc of one cost then shares its value (an
+# immutable int or Fraction).
+@lru_cache(maxsize=4096)
+def _cost_value(text: str) -> Optional[Cost]:
     if _INT.match(text):
         return int(text)
     if _DECIMAL.match(text):
@@ -237,9 +249,9 @@ def parse_cost(text: str) -> Optional[Cost]:
     return None
 
 
-def parse_count(text: str) -> Optional[int]:
-    """Return a count token's value (a positive integer in range), else None."""
-    if _INT.match(text) and len(text) <= MAX_NUMBER_LENGTH:
+@lru_cache(maxsize=4096)
+def _count_value(text: str) -> Optional[int]:
+    if _INT.match(text):
         value = int(text)
         return value if value > 0 else None
     return None
@@ -306,8 +318,8 @@ def _read_one_record_per_line(text: str, path: str) -> Optional[GraphDescription
     node_rows = list(islice(rows, node_count))
     if len(node_rows) < node_count or any(len(row) != 2 for row in node_rows):
         return None
-    node_costs = _cost_values([row[1] for row in node_rows])
-    if node_costs is None:
+    node_costs = list(map(parse_cost, [row[1] for row in node_rows]))
+    if None in node_costs:
         return None
     node_names = [row[0] for row in node_rows]
     del node_rows
@@ -319,24 +331,14 @@ def _read_one_record_per_line(text: str, path: str) -> Optional[GraphDescription
     arc_costs: list[Cost] = []
     arc_lowers: list[Optional[str]] = []
     arc_children: list[tuple[str, ...]] = []
-    # count and cost words -> values: a file repeats a few, and each node or arc of one
-    # cost shares its value
-    counts: dict[str, Optional[int]] = {}
-    costs: dict[str, Optional[Cost]] = {}
     for row in rows:
         if len(row) != 5:
             return None
         arc, count_text, parent, cost_text, lower = row
-        count = counts.get(count_text)
-        if count is None:
-            count = counts[count_text] = parse_count(count_text)
-            if count is None:
-                return None
-        cost = costs.get(cost_text)
-        if cost is None:
-            cost = costs[cost_text] = parse_cost(cost_text)
-            if cost is None:
-                return None
+        count = parse_count(count_text)
+        cost = parse_cost(cost_text)
+        if count is None or cost is None:
+            return None
         block = list(islice(rows, count))
         # Blank lines were dropped, so every row has a word: as many words as rows means
         # one word on each.
@@ -363,15 +365,6 @@ def _lines(text: str, block: int = 1 << 16) -> Iterator[str]:
             return
         yield from text[start:end].split('\n')
         start = end + 1
-
-
-def _cost_values(texts: list[str]) -> Optional[list[Cost]]:
-    """The values of cost words, or None if one does not read. A file repeats a few
-    costs: each is converted once, and every node or arc of that cost shares its value."""
-    value = {text: parse_cost(text) for text in set(texts)}
-    if None in value.values():
-        return None
-    return list(map(value.__getitem__, texts))
 
 
 class _Parser:
