@@ -339,17 +339,25 @@ def _read_one_record_per_line(text: str, path: str) -> Optional[GraphDescription
         cost = parse_cost(cost_text)
         if count is None or cost is None:
             return None
-        block = list(islice(rows, count))
-        # Blank lines were dropped, so every row has a word: as many words as rows means
-        # one word on each.
-        if len(block) != count or sum(map(len, block)) != count:
-            return None
+        if count == 1:          # most arcs (shorter for them)
+            child = next(rows, ())
+            if len(child) != 1:
+                return None
+            word = child[0]
+            children: tuple[str, ...] = (canonical(word, word),)
+        else:
+            block = list(islice(rows, count))
+            # Blank lines were dropped, so every row has a word: as many words as rows
+            # means one word on each.
+            if len(block) != count or sum(map(len, block)) != count:
+                return None
+            words = list(map(itemgetter(0), block))
+            children = tuple(map(canonical, words, words))
         arc_names.append(arc)
         arc_parents.append(canonical(parent, parent))
         arc_costs.append(cost)
         arc_lowers.append(None if lower == '-' else lower)
-        words = list(map(itemgetter(0), block))
-        arc_children.append(tuple(map(canonical, words, words)))
+        arc_children.append(children)
     return GraphDescription(path, name, root, node_names, node_costs, arc_names, arc_parents,
                             arc_costs, arc_lowers, arc_children, WordPlaces(text).token)
 
