@@ -195,10 +195,12 @@ class GraphDescription:
 
     @property
     def nodes(self) -> tuple[NodeDecl, ...]:
+        """The node lines as records, in file order."""
         return tuple(map(NodeDecl, self.node_names, self.node_costs))
 
     @property
     def arcs(self) -> tuple[ArcDecl, ...]:
+        """The hyper-arcs as records, in file order."""
         return tuple(map(ArcDecl, self.arc_names, self.arc_parents, self.arc_costs,
                          self.arc_lowers, self.arc_children))
 
@@ -217,10 +219,8 @@ class GraphDescription:
         return self.arc_word(arc) + fields + k
 
     def arc_token(self, arc: int, field: int = ARC_NAME) -> Token:
+        """A word of an arc's header with its line and column."""
         return self.token(self.arc_word(arc, field))
-
-    def node_token(self, node: int) -> Token:
-        return self.token(FIRST_NODE_WORD + 2 * node)
 
 
 def parse_cost(text: str) -> Optional[Cost]:
