@@ -13,7 +13,8 @@ import gc
 import hashlib
 import os
 import stat
-from itertools import repeat
+from itertools import compress, repeat
+from operator import not_
 from typing import Iterator, Optional
 
 from .costs import arc_value, format_cost, node_value
@@ -472,7 +473,7 @@ class _Loader:
                          producers, users)
             arcs += map(_new_arc, own_arcs, repeat(inst_id), desc.arc_names, parents, children,
                         desc.arc_costs, map(refining.get, own_arcs))
-            leaves = tuple(node for node, made in zip(own_nodes, producers) if not made)
+            leaves = tuple(compress(own_nodes, map(not_, producers)))
             instances.append(GraphInstance(
                 inst_id, scope, desc.name, self.display(path), own_nodes[g.root], upper, depth,
                 range(first_node, first_node + len(own_nodes)),

@@ -22,7 +22,7 @@ from bisect import bisect_right
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
-from itertools import accumulate, chain, islice
+from itertools import accumulate, chain, islice, repeat
 from operator import add, itemgetter
 import re
 from typing import Callable, Container, Iterator, NamedTuple, Optional, Union
@@ -365,13 +365,18 @@ def _read_one_record_per_line(text: str, path: str) -> Optional[GraphDescription
 def _lines(text: str, block: int = 1 << 16) -> Iterator[str]:
     """text.split('\n'), a block of about `block` characters at a time (every line of a
     10 000-leg table at once would be 12 MB)."""
+    return chain.from_iterable(map(str.split, _blocks(text, block), repeat('\n')))
+
+
+def _blocks(text: str, block: int) -> Iterator[str]:
+    """The text cut at line ends into pieces of about `block` characters."""
     start = 0
     while True:
         end = text.find('\n', start + block)
         if end < 0:
-            yield from text[start:].split('\n')
+            yield text[start:]
             return
-        yield from text[start:end].split('\n')
+        yield text[start:end]
         start = end + 1
 
 
