@@ -316,12 +316,12 @@ def _read_one_record_per_line(text: str, path: str) -> Optional[GraphDescription
     if node_count is None:
         return None
     node_rows = list(islice(rows, node_count))
-    if len(node_rows) < node_count or any(len(row) != 2 for row in node_rows):
+    if len(node_rows) < node_count or set(map(len, node_rows)) != {2}:
         return None
-    node_costs = list(map(parse_cost, [row[1] for row in node_rows]))
+    node_costs = list(map(parse_cost, map(itemgetter(1), node_rows)))
     if None in node_costs:
         return None
-    node_names = [row[0] for row in node_rows]
+    node_names = list(map(itemgetter(0), node_rows))
     del node_rows
     # Parent and child words are replaced by their node's name: one string per name, not
     # one per mention (a 10 000-leg table names its nodes 130 000 times in arcs).
