@@ -11,10 +11,10 @@ import contextlib
 from dataclasses import dataclass, field
 import gc
 import hashlib
-import os
-import stat
 from itertools import compress, repeat
 from operator import not_
+import os
+import stat
 from typing import Iterator, Optional
 
 from .costs import arc_value, format_cost, node_value
@@ -426,8 +426,8 @@ class _Loader:
         descs = self.descs
         # Instances depth first, each before the instances refining its arcs (ids follow
         # that order); an explicit stack, as hierarchies may be deeper than the recursion
-        # limit. First only where each goes: (file, scope, upper arc, depth, first node id,
-        # first arc id).
+        # limit. This first pass only places each instance: (file, scope, upper arc,
+        # depth, its first node id, its first arc id).
         plan: list[tuple[str, str, Optional[int], int, int, int]] = []
         refining: dict[int, int] = {}       # refined arc -> the instance refining it
         todo: list[tuple[str, str, Optional[int], int]] = [
