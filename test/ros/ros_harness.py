@@ -322,8 +322,14 @@ class Spinner:
         return node
 
     def stop(self) -> None:
+        """Stop spinning, and only then let the caller destroy the nodes: a node destroyed
+        while the executor still walks its wait set can crash the process."""
         self._stop.set()
-        self._thread.join(timeout=10)
+        # One spin_once is 50 ms plus a callback's time; a machine under heavy load may
+        # take seconds, so wait long rather than go on beside a live executor.
+        self._thread.join(timeout=120)
+        if self._thread.is_alive():
+            raise AssertionError('the test executor did not stop spinning within 120 s')
         self.executor.shutdown(timeout_sec=5)
 
 
