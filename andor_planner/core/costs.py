@@ -163,6 +163,12 @@ class CostModel:
             self._parent, c.frame, c.chain_of, c.pos_of, c.ext_users, self._status,
             self._can_run, self.node_own, self.arc_own, self._producers, c.ext_plain,
             c.ext_chain, c.fin)
+        # below[root], read before every report: the root is the top of its chain if it
+        # is on one (nothing uses it), so its value is the chain tree's root.
+        root_chain = c.chain_of[g.root]
+        assert root_chain is None or c.pos_of[g.root] == len(root_chain.nodes) - 1
+        self._remaining_in, self._remaining_at = (
+            (self.beta, g.root) if root_chain is None else (root_chain.tb, 1))
         self._regret_statics = (
             n_nodes, self._rank, self._at_rank, self.regret, self.arc_regret,
             self._producers, self.inputs, c.block_arcs,
@@ -200,7 +206,7 @@ class CostModel:
     @property
     def remaining(self) -> Number:
         """Least cost of a complete remaining solution (INF: none is left)."""
-        return self.node_below(self._root)
+        return self._remaining_in[self._remaining_at]
 
     def node_cost(self, n: int) -> Number:
         """Least remaining cost of a complete solution that needs node n."""

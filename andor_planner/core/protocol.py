@@ -40,6 +40,7 @@ class ProtocolState:
                  auto_solve_parents: bool, lower_leaves: str, failures_to_block: int = 1,
                  unavailable: Optional[dict[str, str]] = None):
         g = self.graph = graph
+        self._root = g.root
         self.auto_solve_parents = auto_solve_parents
         self.lower_leaves = LowerLeaves(lower_leaves)
         if failures_to_block < 1:
@@ -138,30 +139,32 @@ class ProtocolState:
         return existing
 
     def _rebuild_offered(self) -> None:
-        """Instance activity and the offered items, from scratch."""
+        """Instance activity and the offered items, from scratch (refilled in place, so
+        that the view can hold on to them)."""
         g = self.graph
+        refill = self._refill
         #: Per instance: active (its upper arc, and every one above it, feasible and not
         #: solved). Derived, kept current after every change.
-        self.active: list[bool] = [True] * len(g.instances)
+        self.active: list[bool] = refill('active', [True] * len(g.instances))
         for inst in range(1, len(g.instances)):    # upper instances have smaller ids
             upper = self._upper[inst]
             self.active[inst] = self.arc_enabled(upper) and self.active[
                 self._arc_instance[upper]]
         #: The offered nodes and arcs, in file order, and membership by id.
-        self.offered_nodes: list[int] = sorted(
-            n for n in self.feasible_nodes if self.active[self._node_instance[n]])
-        self.offered_arcs: list[int] = sorted(
-            a for a in self.enabled_arcs if self._offered_now(a))
-        self._node_on = [False] * len(g.nodes)
+        self.offered_nodes: list[int] = refill('offered_nodes', sorted(
+            n for n in self.feasible_nodes if self.active[self._node_instance[n]]))
+        self.offered_arcs: list[int] = refill('offered_arcs', sorted(
+            a for a in self.enabled_arcs if self._offered_now(a)))
+        self._node_on = refill('_node_on', [False] * len(g.nodes))
         for n in self.offered_nodes:
             self._node_on[n] = True
-        self._arc_on = [False] * len(g.arcs)
+        self._arc_on = refill('_arc_on', [False] * len(g.arcs))
         for a in self.offered_arcs:
             self._arc_on[a] = True
         #: Items whose offer started or stopped since a reader last took them (the view
         #: keeps its list of offers with costs from these).
-        self.toggled_nodes: set[int] = set()
-        self.toggled_arcs: set[int] = set()
+        self.toggled_nodes: set[int] = refill('toggled_nodes', set())
+        self.toggled_arcs: set[int] = refill('toggled_arcs', set())
 
     def _offered_now(self, a: int) -> bool:
         return (a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
@@ -242,7 +245,7 @@ class ProtocolState:
     # queries
     @property
     def solved(self) -> bool:
-        return self.status[self.graph.root] == SOLVED
+        return self.status[self._root] == SOLVED
 
     def instance_active(self, inst: int) -> bool:
         """A lower instance is active while its upper arc is feasible and unsolved."""

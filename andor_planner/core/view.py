@@ -22,9 +22,11 @@ if TYPE_CHECKING:   # pragma: no cover
     from .graph_file import Cost
 
 
-#: Up to this many offered items `feasible` builds its list afresh; above, it patches the
-#: list it kept from what changed.
-SMALL_OFFER = 48
+#: Above this share of changed items (plus a few) `feasible` builds a list afresh rather
+#: than patching the one it kept.
+PATCH_SHARE = 4
+
+Offer = tuple[Item, Optional[Number]]
 
 
 class _Items(dict):
@@ -75,8 +77,16 @@ class PlannerView:
         # changed since the last call: reading a large offered set then allocates almost
         # nothing (a fresh list per call of thousands of tuples fills the garbage
         # collector's old generation and triggers full collections every few reports).
-        self._offer_ids: tuple[list[int], list[int]] = ([], [])
-        self._offers: tuple[list[tuple[Item, Optional[Number]]], list] = ([], [])
+        # Per kind: the protocol's offered ids and the ids whose offer started or stopped,
+        # the cost model's ids whose regret changed, how to make an item, its regrets,
+        # whether it is offered; then the kept ids and offers (the protocol and the cost
+        # model refill their containers in place, never replace them).
+        state, costs = self._state, self._costs
+        self._offer_kinds: tuple[tuple, tuple] = (
+            (state.offered_nodes, state.toggled_nodes, costs.touched_nodes, self._node_items,
+             costs.regret, state.node_offered, [], []),
+            (state.offered_arcs, state.toggled_arcs, costs.touched_arcs, self._arc_items,
+             costs.arc_regret, state.arc_offered, [], []))
         self._offers_root: Optional[Number] = None
 
     # ------------------------------------------------------------------------------------
@@ -233,61 +243,46 @@ class PlannerView:
             self._frame_cache = (version, {})
         return self._frame_cache[1]
 
-    def feasible(self) -> list[tuple[Item, Optional[Number]]]:
+    def feasible(self) -> list[Offer]:
         """Offered items with their costs: nodes first, then arcs, each in file order."""
-        costs, state = self._costs, self._state
-        root = costs.remaining
-        node_ids, arc_ids = state.offered_nodes, state.offered_arcs
-        if len(node_ids) + len(arc_ids) <= SMALL_OFFER:
-            # Few offers: building them is cheaper than patching a kept list.
-            for changes in (state.toggled_nodes, state.toggled_arcs, costs.touched_nodes,
-                            costs.touched_arcs):
-                changes.clear()
-            self._offers_root = None
-            if root == INF:
-                return ([(self._node_items[n], None) for n in node_ids]
-                        + [(self._arc_items[a], None) for a in arc_ids])
-            items, regret = self._node_items, costs.regret
-            out = [(items[n], None if regret[n] == INF else root + regret[n])
-                   for n in node_ids]
-            items, regret = self._arc_items, costs.arc_regret
-            out += [(items[a], None if regret[a] == INF else root + regret[a])
-                    for a in arc_ids]
-            return out
-        kinds = ((state.offered_nodes, state.toggled_nodes, costs.touched_nodes,
-                  self._node_items, costs.regret, state.node_offered),
-                 (state.offered_arcs, state.toggled_arcs, costs.touched_arcs,
-                  self._arc_items, costs.arc_regret, state.arc_offered))
+        root = self._costs.remaining
         # A new remaining cost changes every offer's cost: then rebuild, else patch.
-        rebuild = self._offers_root is None or root != self._offers_root
-        for k, (offered, toggled, touched, items, regret, on) in enumerate(kinds):
-            ids, offers = self._offer_ids[k], self._offers[k]
-            if not rebuild and len(toggled) + len(touched) < len(offered) // 4 + 8:
-                for i in toggled | touched:
-                    at = bisect.bisect_left(ids, i)
-                    here = at < len(ids) and ids[at] == i
-                    if on(i):
-                        r = regret[i]
-                        offer = (items[i], None if r == INF or root == INF else root + r)
-                        if here:
-                            offers[at] = offer
-                        else:
-                            ids.insert(at, i)
-                            offers.insert(at, offer)
-                    elif here:
-                        del ids[at]
-                        del offers[at]
-            else:
-                ids[:] = offered
-                if root == INF:
-                    offers[:] = [(items[i], None) for i in offered]
-                else:
-                    offers[:] = [(items[i], None if regret[i] == INF else root + regret[i])
-                                 for i in offered]
-            toggled.clear()
-            touched.clear()
+        rebuild = root != self._offers_root
         self._offers_root = root
-        return self._offers[0] + self._offers[1]
+        nodes, arcs = self._offer_kinds
+        return self._offers(nodes, root, rebuild) + self._offers(arcs, root, rebuild)
+
+    @staticmethod
+    def _offers(kind: tuple, root: Number, rebuild: bool) -> list[Offer]:
+        """The kept offers of one kind (nodes or arcs), brought up to date."""
+        offered, toggled, touched, items, regret, on, ids, offers = kind
+        if rebuild or len(toggled) + len(touched) >= len(offered) // PATCH_SHARE + 8:
+            ids[:] = offered
+            if root == INF:
+                offers[:] = [(items[i], None) for i in offered]
+            else:
+                offers[:] = [(items[i], None if regret[i] == INF else root + regret[i])
+                             for i in offered]
+        elif toggled or touched:
+            for i in toggled | touched:
+                at = bisect.bisect_left(ids, i)
+                here = at < len(ids) and ids[at] == i
+                if on(i):
+                    r = regret[i]
+                    offer = (items[i], None if r == INF or root == INF else root + r)
+                    if here:
+                        offers[at] = offer
+                    else:
+                        ids.insert(at, i)
+                        offers.insert(at, offer)
+                elif here:
+                    del ids[at]
+                    del offers[at]
+        else:
+            return offers
+        toggled.clear()
+        touched.clear()
+        return offers
 
     # ------------------------------------------------------------------------------------
     # plan and assignments
