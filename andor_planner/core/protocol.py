@@ -180,16 +180,11 @@ class ProtocolState:
         if not dirty_nodes and not dirty_arcs and not self.enabled_changed:
             return
         producers, lower, active = self._producers, self._lower, self.active
-        arcs = set(dirty_arcs)
-        if self.enabled_changed:
-            arcs.update(self.enabled_changed)
-            self.enabled_changed = set()
+        arcs = dirty_arcs | self.enabled_changed
+        self.enabled_changed.clear()
         for n in dirty_nodes:
             arcs.update(producers[n])
-        todo = []
-        for a in arcs:
-            if lower[a] is not None:
-                todo.append(lower[a])
+        todo = [lower[a] for a in arcs if lower[a] is not None]
         nodes = dirty_nodes
         if todo:
             nodes = set(dirty_nodes)
@@ -312,7 +307,10 @@ class ProtocolState:
     # why a report cannot be accepted
     def why_rejected(self, kind: str, item: int) -> Optional[Rejection]:
         """None when the item can be reported now, else the rejection."""
-        return self._why_node(item) if kind == NODE else self._why_arc(item)
+        # What is offered can be reported (the common case: clients report offers).
+        if kind == NODE:
+            return None if self._node_on[item] else self._why_node(item)
+        return None if self._arc_on[item] else self._why_arc(item)
 
     def _why_node(self, n: int) -> Optional[Rejection]:
         g = self.graph
@@ -486,10 +484,15 @@ class ProtocolState:
         self._set_discard(_FEASIBLE_SET, n)
         self.dirty_nodes.add(n)
         pending = self.pending
+        log = self.log
         for a in self._users[n]:
-            self._put(_PENDING, a, pending[a] - 1)
-            if pending[a] == 0:
-                yield self._maybe_enable_steps(a)
+            left = pending[a] - 1           # (a _put that always changes, inline)
+            log.extend((_PENDING, a, left + 1))
+            pending[a] = left
+            if not left:
+                activation = self._maybe_enable(a)
+                if activation is not None:
+                    yield activation
         upper = self.upper_of_root.get(n)
         if upper is not None and not self.arc_solved[upper] and self.arc_enabled(upper):
             self.effects.append(f'lower graph done: hyper-arc {self.graph.arcs[upper].name} '
@@ -518,15 +521,18 @@ class ProtocolState:
             if self.auto_solve_parents:
                 yield self._solve_node_steps(p)
 
-    def _maybe_enable_steps(self, a: int) -> Iterator:
+    def _maybe_enable(self, a: int) -> Optional[Iterator]:
+        """Enable arc a if it can run; the activation of its lower instance that this
+        starts, if any, is returned as the step to run next."""
         if self.pending[a] or self.blocked[a] or self.arc_solved[a]:
-            return
+            return None
         self._set_add(_ENABLED_SET, a)
         self.enabled_changed.add(a)      # its offer may change, its cost does not
-        lower = self.graph.arcs[a].lower
+        lower = self._lower[a]
         if lower is not None and self.status[self._parent[a]] == OPEN and \
                 self._active_now(self._arc_instance[a]):
-            yield self._activate_steps(lower)
+            return self._activate_steps(lower)
+        return None
 
     def _activate_steps(self, inst: int) -> Iterator:
         """A lower instance becomes active: its leaves stand for the upper children."""
