@@ -147,6 +147,9 @@ class CostModel:
         #: Per spine: how many items of the block it frames have alpha and beta finite.
         self.mixed_count: list[int] = [0] * n_nodes
         self.regret: list[Number] = [INF] * n_nodes
+        #: Per node: it was open at the last update (the regrets of the arcs producing a
+        #: node depend on its state only through this).
+        self._was_open: list[bool] = [True] * n_nodes
         self.arc_regret: list[Number] = [INF] * len(g.arcs)
         #: Items whose below was recomputed by the last `update` (a measure of its work).
         self.last_update_size = 0
@@ -155,14 +158,24 @@ class CostModel:
         #: Nodes and arcs whose regret changed since a reader last took them.
         self.touched_nodes: set[int] = set()
         self.touched_arcs: set[int] = set()
+        c = self.chains
+        rank = self._rank
+        #: Per node: the ranks of the arcs whose below moves with its absolute value (the
+        #: arcs using it, but for those framed by it: they are relative to it).
+        self._raises: tuple[tuple[int, ...], ...] = tuple(
+            tuple(rank[n_nodes + u] for u in users if c.frame[n_nodes + u] != n)
+            for n, users in enumerate(self._dp_users))
+        #: Per item: its key in the downward (regret) heap, which pops parents first.
+        self._down_key = ints[:]
+        for r, item in enumerate(reversed(order)):
+            self._down_key[item] = ints[r]
+        self._at_down_key = order[::-1]
         # What the two passes read, in one attribute (these containers are only ever
         # changed in place).
-        c = self.chains
         self._below_statics = (
-            n_nodes, self._rank, self._at_rank, self.alpha, self.beta, self._dp_users,
-            self._parent, c.frame, c.chain_of, c.pos_of, c.ext_users, self._status,
-            self._can_run, self.node_own, self.arc_own, self._producers, c.ext_plain,
-            c.ext_chain, c.fin)
+            n_nodes, self._at_rank, self.alpha, self.beta, self._parent, c.frame,
+            c.chain_of, self._status, self._can_run, self.node_own, self.arc_own,
+            self._producers, c.ext_plain, c.ext_chain, c.fin, self._raises, rank)
         # below[root], read before every report: the root is the top of its chain if it
         # is on one (nothing uses it), so its value is the chain tree's root.
         root_chain = c.chain_of[g.root]
@@ -170,11 +183,10 @@ class CostModel:
         self._remaining_in, self._remaining_at = (
             (self.beta, g.root) if root_chain is None else (root_chain.tb, 1))
         self._regret_statics = (
-            n_nodes, self._rank, self._at_rank, self.regret, self.arc_regret,
-            self._producers, self.inputs, c.block_arcs,
-            self.touched_nodes, self.touched_arcs, self._status, self._parent,
-            self.node_own, self._dp_users, self.alpha, self.beta, c.frame, self.x_inf,
-            self._root)
+            n_nodes, self._at_down_key, self._down_key, self.regret, self.arc_regret,
+            self._producers, self.inputs, self.touched_nodes, self.touched_arcs,
+            self._status, self._parent, self.node_own, self._dp_users, self.alpha, self.beta,
+            c.frame, self.x_inf, self._root)
 
     def _topological_order(self, g: 'TaskGraph', ints: list[int]) -> list[int]:
         """Items (nodes 0..N-1, arcs N..) with inputs before arcs and arcs before their
@@ -392,6 +404,7 @@ class CostModel:
         self.x_inf[:] = [chains.chain_of[n] is not None and absolute[n] == INF
                          for n in range(n_nodes)]
         xs = {n: absolute[n] for n in range(n_nodes)}
+        self._was_open[:] = [st == OPEN for st in self._status]
         for item in reversed(self._at_rank):
             if item < n_nodes:
                 self.regret[item] = self._node_regret(item)
@@ -427,10 +440,11 @@ class CostModel:
     def update(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]) -> None:
         """Recompute only what changes of these nodes' and arcs' state can reach.
 
-        A node's state (solved, feasible) enters the programme through its own below and
-        through the regrets of the arcs producing it; an arc's state through its own
-        below. So the upward pass starts at the changed items, the downward pass at the
-        items whose below changed and at the producers of changed nodes.
+        A node's state (solved, feasible) enters the programme through its own below and,
+        whether it is open, through the regrets of the arcs producing it; an arc's state
+        through its own below. So the upward pass starts at the changed items, the
+        downward pass at the items whose below changed and at the producers of nodes that
+        were opened or closed.
         """
         self.version += 1
         changed, moved, inf_moved = self._update_below(dirty_nodes, dirty_arcs)
@@ -441,11 +455,76 @@ class CostModel:
         """Upwards, inputs first. Returns the items whose map changed, the chain positions
         whose value may have moved, and the spines whose value became or stopped being
         INF."""
-        (n_nodes, rank, at_rank, alpha, beta, dp_users, parent, frame, chain_of, pos_of,
-         ext_users, status, can_run, node_own, arc_own, producers, ext_plain,
-         ext_chain, fin) = self._below_statics
+        (n_nodes, at_rank, alpha, beta, parent, frame, chain_of, status, can_run,
+         node_own, arc_own, producers, ext_plain, ext_chain, fin, raises,
+         rank) = self._below_statics
+        heap, queued = self._below_seeds(dirty_nodes, dirty_arcs)
         heappush, heappop = heapq.heappush, heapq.heappop
         chain_value = self._chain_value
+        changed: list[int] = []
+        moved: list[tuple[Chain, int]] = []
+        inf_moved: list[int] = []
+        # The two formulas (`_node_rel`, `_arc_rel`) inline: this loop is the hot path.
+        while heap:
+            item = at_rank[heappop(heap)]
+            if item < n_nodes:
+                st = status[item]
+                if st == SOLVED:
+                    a, b = INF, 0
+                elif st == FEASIBLE or not producers[item]:
+                    a, b = INF, node_own[item]
+                else:
+                    a = b = INF
+                    for x in producers[item]:
+                        x += n_nodes
+                        if alpha[x] < a:
+                            a = alpha[x]
+                        if beta[x] < b:
+                            b = beta[x]
+                    own = node_own[item]
+                    a, b = own + a, own + b
+            else:
+                arc = item - n_nodes
+                if not can_run[arc]:
+                    a = b = INF
+                else:
+                    b = arc_own[arc]
+                    for i in ext_plain[arc]:
+                        b += beta[i]
+                    for i in ext_chain[arc]:
+                        b += chain_value(i)
+                    a, f = INF, fin[arc]
+                    if f >= 0:
+                        a, b = (b, INF) if f == frame[item] else (b + alpha[f], b + beta[f])
+            old_a, old_b = alpha[item], beta[item]
+            if a == old_a and b == old_b:
+                continue
+            alpha[item], beta[item] = a, b
+            changed.append(item)
+            f = frame[item]
+            if f >= 0 and (old_a != INF and old_b != INF) != (a != INF and b != INF):
+                self._mixed(f, 1 if a != INF and b != INF else -1)
+            if item >= n_nodes:
+                r = rank[parent[item - n_nodes]]
+                if r not in queued:
+                    queued.add(r)
+                    heappush(heap, r)
+                continue
+            if chain_of[item] is None:
+                raised = raises[item]
+            else:
+                raised = raises[item] + self._chain_node_moved(item, a, b, moved, inf_moved)
+            for r in raised:
+                if r not in queued:
+                    queued.add(r)
+                    heappush(heap, r)
+        self.last_update_size = len(queued)
+        return changed, moved, inf_moved
+
+    def _below_seeds(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]
+                     ) -> tuple[list[int], set[int]]:
+        """The upward pass's heap of ranks to recompute, and the set of those queued."""
+        rank, n_nodes = self._rank, self._n
         # Plain loops: a report changes a handful of items, and comprehensions cost more
         # to set up than they save on so few.
         queued: set[int] = set()
@@ -461,84 +540,25 @@ class CostModel:
                 queued.add(r)
                 heap.append(r)
         heapq.heapify(heap)
-        changed: list[int] = []
-        moved: list[tuple[Chain, int]] = []
-        inf_moved: list[int] = []
-        while heap:
-            item = at_rank[heappop(heap)]
-            if item < n_nodes:                       # _node_rel
-                st = status[item]
-                if st == SOLVED:
-                    a, b = INF, 0
-                elif st == FEASIBLE or not producers[item]:
-                    a, b = INF, node_own[item]
-                else:
-                    a = b = INF
-                    for x in producers[item]:
-                        x += n_nodes
-                        v = alpha[x]
-                        if v < a:
-                            a = v
-                        v = beta[x]
-                        if v < b:
-                            b = v
-                    own = node_own[item]
-                    a, b = own + a, own + b
-            else:                                    # _arc_rel
-                arc = item - n_nodes
-                if not can_run[arc]:
-                    a = b = INF
-                else:
-                    total = arc_own[arc]
-                    for i in ext_plain[arc]:
-                        total += beta[i]
-                    for i in ext_chain[arc]:
-                        total += chain_value(i)
-                    f = fin[arc]
-                    if f < 0:
-                        a, b = INF, total
-                    elif f == frame[item]:
-                        a, b = total, INF
-                    else:
-                        a, b = total + alpha[f], total + beta[f]
-            old_a, old_b = alpha[item], beta[item]
-            if a == old_a and b == old_b:
-                continue
-            alpha[item], beta[item] = a, b
-            changed.append(item)
-            f = frame[item]
-            if f >= 0 and (old_a != INF and old_b != INF) != (a != INF and b != INF):
-                self._mixed(f, 1 if a != INF and b != INF else -1)
-            if item >= n_nodes:
-                r = rank[parent[item - n_nodes]]
-                if r not in queued:
-                    queued.add(r)
-                    heappush(heap, r)
-                continue
-            chain = chain_of[item]
-            if chain is not None:
-                pos = pos_of[item]
-                chain.set(pos, a, b)
-                moved.append((chain, pos))
-                self._track_inf(chain, pos, inf_moved)
-                ext = chain.ext
-                if ext and ext[-1] > pos:
-                    # Chain nodes above moved too: arcs outside the chain that use them.
-                    for i in ext[bisect.bisect_right(ext, pos):]:
-                        for u in ext_users[chain.nodes[i]]:
-                            r = rank[n_nodes + u]
-                            if r not in queued:
-                                queued.add(r)
-                                heappush(heap, r)
-            for u in dp_users[item]:
-                # Arcs framed by this node are relative to it: its change is not theirs.
-                if frame[n_nodes + u] != item:
-                    r = rank[n_nodes + u]
-                    if r not in queued:
-                        queued.add(r)
-                        heappush(heap, r)
-        self.last_update_size = len(queued)
-        return changed, moved, inf_moved
+        return heap, queued
+
+    def _chain_node_moved(self, n: int, a: Number, b: Number,
+                          moved: list[tuple[Chain, int]], inf_moved: list[int]
+                          ) -> tuple[int, ...]:
+        """A chain node got a new map: update its chain's tree and INF flags. Returns the
+        ranks of the arcs outside the chain that use nodes above it (their values moved
+        too)."""
+        chains = self.chains
+        chain, pos = chains.chain_of[n], chains.pos_of[n]
+        chain.set(pos, a, b)
+        moved.append((chain, pos))
+        self._track_inf(chain, pos, inf_moved)
+        ext = chain.ext
+        if not ext or ext[-1] <= pos:
+            return ()
+        rank, n_nodes, ext_users = self._rank, self._n, chains.ext_users
+        return tuple(rank[n_nodes + u] for i in ext[bisect.bisect_right(ext, pos):]
+                     for u in ext_users[chain.nodes[i]])
 
     def _track_inf(self, chain: Chain, pos: int, inf_moved: list[int]) -> None:
         """Keep `x_inf` of the chain's nodes from pos up; note the ones that changed."""
@@ -559,10 +579,66 @@ class CostModel:
         """Downwards, parents first. A changed below[p] changes the regret of every arc
         producing p; a changed arc_below changes that arc's regret; a moved chain value
         changes the regrets in the blocks above it that depend on its actual value."""
-        (n_nodes, rank, at_rank, regret, arc_regret, producers, inputs,
-         block_arcs, touched_nodes, touched_arcs, status, parent, node_own, dp_users, alpha,
-         beta, frame, x_inf, root) = self._regret_statics
+        heap, queued = self._regret_seeds(changed, dirty_nodes, moved, inf_moved)
+        if not heap:
+            return
+        (n_nodes, at_key, key, regret, arc_regret, producers, inputs, touched_nodes,
+         touched_arcs, status, parent, node_own, dp_users, alpha, beta, frame, x_inf,
+         root) = self._regret_statics
         heappush, heappop = heapq.heappush, heapq.heappop
+        xs: dict[int, Number] = {}
+        value_of = self._value
+        # The two formulas (`_node_regret`, `_arc_regret`) inline, for plain items.
+        while heap:
+            item = at_key[heappop(heap)]
+            if item < n_nodes:
+                value = 0 if item == root else INF
+                if value:
+                    for a in dp_users[item]:
+                        if arc_regret[a] < value:
+                            value = arc_regret[a]
+                if value == regret[item]:
+                    continue
+                regret[item] = value
+                touched_nodes.add(item)
+                for a in producers[item]:
+                    k = key[n_nodes + a]
+                    if k not in queued:
+                        queued.add(k)
+                        heappush(heap, k)
+            else:
+                a = item - n_nodes
+                p = parent[a]
+                if status[p] != OPEN or regret[p] == INF:
+                    value = INF
+                elif frame[item] < 0 and frame[p] < 0:      # both values are their beta
+                    value = INF if beta[item] == INF else \
+                        regret[p] + node_own[p] + beta[item] - beta[p]
+                elif frame[item] >= 0 and frame[item] == frame[p] and beta[item] == INF \
+                        and beta[p] == INF:
+                    # Both shifts of one frame: the frame's value cancels out.
+                    value = INF if alpha[item] == INF or x_inf[frame[item]] else \
+                        regret[p] + node_own[p] + alpha[item] - alpha[p]
+                else:
+                    ab = value_of(item, xs)
+                    value = INF if ab == INF else \
+                        regret[p] + node_own[p] + ab - value_of(p, xs)
+                if value == arc_regret[a]:
+                    continue
+                arc_regret[a] = value
+                touched_arcs.add(a)
+                for i in inputs[a]:
+                    k = key[i]
+                    if k not in queued:
+                        queued.add(k)
+                        heappush(heap, k)
+
+    def _regret_seeds(self, changed: list[int], dirty_nodes: Iterable[int],
+                      moved: list[tuple[Chain, int]], inf_moved: list[int]
+                      ) -> tuple[list[int], set[int]]:
+        """The downward pass's heap of keys to recompute, and the set of those queued."""
+        n_nodes, producers, key = self._n, self._producers, self._down_key
+        block_arcs = self.chains.block_arcs
         seeds: list[int] = []
         for item in changed:
             if item < n_nodes:
@@ -570,9 +646,12 @@ class CostModel:
                     seeds.append(n_nodes + a)
             else:
                 seeds.append(item)
+        status, was_open = self._status, self._was_open
         for n in dirty_nodes:
-            for a in producers[n]:
-                seeds.append(n_nodes + a)
+            if (status[n] == OPEN) != was_open[n]:
+                was_open[n] = not was_open[n]
+                for a in producers[n]:
+                    seeds.append(n_nodes + a)
         for chain, pos in moved:
             mixed = chain.mixed
             if mixed and mixed[-1] >= pos:
@@ -580,57 +659,12 @@ class CostModel:
                     seeds.extend(n_nodes + a for a in block_arcs[chain.nodes[i]])
         for n in inf_moved:
             seeds.extend(n_nodes + a for a in block_arcs.get(n, ()))
-        if not seeds:
-            return
         queued: set[int] = set()
         heap: list[int] = []
         for i in seeds:
-            r = rank[i]
-            if r not in queued:
-                queued.add(r)
-                heap.append(-r)
+            k = key[i]
+            if k not in queued:
+                queued.add(k)
+                heap.append(k)
         heapq.heapify(heap)
-        xs: dict[int, Number] = {}
-        value_of = self._value
-        while heap:
-            item = at_rank[-heappop(heap)]
-            if item < n_nodes:                       # _node_regret
-                if item == root:
-                    value = 0
-                else:
-                    value = INF
-                    for a in dp_users[item]:
-                        r = arc_regret[a]
-                        if r < value:
-                            value = r
-                if value != regret[item]:
-                    regret[item] = value
-                    touched_nodes.add(item)
-                    for a in producers[item]:
-                        r = rank[n_nodes + a]
-                        if r not in queued:
-                            queued.add(r)
-                            heappush(heap, -r)
-            else:                                    # _arc_regret
-                a = item - n_nodes
-                p = parent[a]
-                if status[p] != OPEN or regret[p] == INF:
-                    value = INF
-                else:
-                    f = frame[item]
-                    if f >= 0 and f == frame[p] and beta[item] == INF and beta[p] == INF:
-                        ab = alpha[item]
-                        value = INF if ab == INF or x_inf[f] else \
-                            regret[p] + node_own[p] + ab - alpha[p]
-                    else:
-                        ab = value_of(item, xs)
-                        value = INF if ab == INF else \
-                            regret[p] + node_own[p] + ab - value_of(p, xs)
-                if value != arc_regret[a]:
-                    arc_regret[a] = value
-                    touched_arcs.add(a)
-                    for i in inputs[a]:
-                        r = rank[i]
-                        if r not in queued:
-                            queued.add(r)
-                            heappush(heap, -r)
+        return heap, queued
