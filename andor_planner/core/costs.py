@@ -525,8 +525,8 @@ class CostModel:
                      ) -> tuple[list[int], set[int]]:
         """The upward pass's heap of ranks to recompute, and the set of those queued."""
         rank, n_nodes = self._rank, self._n
-        # Plain loops: a report changes a handful of items, and comprehensions cost more
-        # to set up than they save on so few.
+        # Plain loops: a report changes a handful of items, and builtins (map, set) cost
+        # more to set up than they save on so few.
         queued: set[int] = set()
         heap: list[int] = []
         for n in dirty_nodes:
@@ -557,8 +557,11 @@ class CostModel:
         if not ext or ext[-1] <= pos:
             return ()
         rank, n_nodes, ext_users = self._rank, self._n, chains.ext_users
-        return tuple(rank[n_nodes + u] for i in ext[bisect.bisect_right(ext, pos):]
-                     for u in ext_users[chain.nodes[i]])
+        raised = []
+        for i in ext[bisect.bisect_right(ext, pos):]:
+            for u in ext_users[chain.nodes[i]]:
+                raised.append(rank[n_nodes + u])
+        return tuple(raised)
 
     def _track_inf(self, chain: Chain, pos: int, inf_moved: list[int]) -> None:
         """Keep `x_inf` of the chain's nodes from pos up; note the ones that changed."""

@@ -132,7 +132,8 @@ class Planner(PlannerView):
             state.solve_node(found)
         else:
             state.solve_arc(found)
-        self._costs.update(*state.take_changes())
+        nodes, arcs = state.take_changes()
+        self._costs.update(nodes, arcs)
         self._accepted += 1
         self._revision += 1
         self.history.append(record)

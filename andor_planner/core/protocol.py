@@ -155,12 +155,13 @@ class ProtocolState:
             n for n in self.feasible_nodes if self.active[self._node_instance[n]]))
         self.offered_arcs: list[int] = refill('offered_arcs', sorted(
             a for a in self.enabled_arcs if self._offered_now(a)))
-        self._node_on = refill('_node_on', [False] * len(g.nodes))
+        #: Per node and per arc: offered now (what the lists above hold).
+        self.node_on: list[bool] = refill('node_on', [False] * len(g.nodes))
         for n in self.offered_nodes:
-            self._node_on[n] = True
-        self._arc_on = refill('_arc_on', [False] * len(g.arcs))
+            self.node_on[n] = True
+        self.arc_on: list[bool] = refill('arc_on', [False] * len(g.arcs))
         for a in self.offered_arcs:
-            self._arc_on[a] = True
+            self.arc_on[a] = True
         #: Items whose offer started or stopped since a reader last took them (the view
         #: keeps its list of offers with costs from these).
         self.toggled_nodes: set[int] = refill('toggled_nodes', set())
@@ -209,14 +210,14 @@ class ProtocolState:
                 for a in instance.arcs:
                     if lower[a] is not None:
                         heapq.heappush(todo, lower[a])
-        status, node_on, of = self.status, self._node_on, self._node_instance
+        status, node_on, of = self.status, self.node_on, self._node_instance
         for n in nodes:
             on = status[n] == FEASIBLE and active[of[n]]
             if on != node_on[n]:
                 node_on[n] = on
                 _toggle(self.offered_nodes, n, on)
                 self.toggled_nodes.add(n)
-        arc_on, enabled, parent, refined = (self._arc_on, self.enabled_arcs, self._parent,
+        arc_on, enabled, parent, refined = (self.arc_on, self.enabled_arcs, self._parent,
                                             self.refined)
         failures, limit, arc_instance = self.failures, self.failures_to_block, \
             self._arc_instance
@@ -277,10 +278,10 @@ class ProtocolState:
         return a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
 
     def node_offered(self, n: int) -> bool:
-        return self._node_on[n]
+        return self.node_on[n]
 
     def arc_offered(self, a: int) -> bool:
-        return self._arc_on[a]
+        return self.arc_on[a]
 
     def failed_out(self, a: int) -> bool:
         """The arc failed often enough to be blocked."""
@@ -309,8 +310,8 @@ class ProtocolState:
         """None when the item can be reported now, else the rejection."""
         # What is offered can be reported (the common case: clients report offers).
         if kind == NODE:
-            return None if self._node_on[item] else self._why_node(item)
-        return None if self._arc_on[item] else self._why_arc(item)
+            return None if self.node_on[item] else self._why_node(item)
+        return None if self.arc_on[item] else self._why_arc(item)
 
     def _why_node(self, n: int) -> Optional[Rejection]:
         g = self.graph
@@ -480,11 +481,18 @@ class ProtocolState:
                 stack.append(sub)
 
     def _solve_node_steps(self, n: int) -> Iterator:
-        self._put(_STATUS, n, SOLVED)
-        self._set_discard(_FEASIBLE_SET, n)
+        # _put(_STATUS, n, SOLVED) and _set_discard(_FEASIBLE_SET, n), inline: every
+        # node report starts here.
+        log, status, feasible = self.log, self.status, self.feasible_nodes
+        if status[n] != SOLVED:
+            log.extend((_STATUS, n, status[n]))
+            status[n] = SOLVED
+        self._active.clear()
+        if n in feasible:
+            log.extend((_FEASIBLE_SET, n, True))
+            feasible.discard(n)
         self.dirty_nodes.add(n)
         pending = self.pending
-        log = self.log
         for a in self._users[n]:
             left = pending[a] - 1           # (a _put that always changes, inline)
             log.extend((_PENDING, a, left + 1))

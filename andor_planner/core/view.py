@@ -22,6 +22,8 @@ if TYPE_CHECKING:   # pragma: no cover
     from .graph_file import Cost
 
 
+_SOLVED = int(Status.SOLVED)    # a plain int compares faster than the IntEnum
+
 #: Above this share of changed items (plus a few) `feasible` builds a list afresh rather
 #: than patching the one it kept.
 PATCH_SHARE = 4
@@ -65,6 +67,9 @@ class PlannerView:
         self._state = state
         self._costs = costs
         self.arc_agent = state.arc_agent
+        # Read before every report (clients loop while not solved and not dead end); the
+        # protocol refills its status list in place.
+        self._status, self._root = state.status, graph.root
         self._node_items = _Items(NODE, graph.nodes, graph.instances)
         self._arc_items = _Items(HYPERARC, graph.arcs, graph.instances)
         self._plan_cache: tuple[int, list[PlanStep]] = (-1, [])
@@ -79,14 +84,14 @@ class PlannerView:
         # collector's old generation and triggers full collections every few reports).
         # Per kind: the protocol's offered ids and the ids whose offer started or stopped,
         # the cost model's ids whose regret changed, how to make an item, its regrets,
-        # whether it is offered; then the kept ids and offers (the protocol and the cost
+        # whether it is offered (by id); then the kept ids and offers (the protocol and the cost
         # model refill their containers in place, never replace them).
         state, costs = self._state, self._costs
         self._offer_kinds: tuple[tuple, tuple] = (
             (state.offered_nodes, state.toggled_nodes, costs.touched_nodes, self._node_items,
-             costs.regret, state.node_offered, [], []),
+             costs.regret, state.node_on, [], []),
             (state.offered_arcs, state.toggled_arcs, costs.touched_arcs, self._arc_items,
-             costs.arc_regret, state.arc_offered, [], []))
+             costs.arc_regret, state.arc_on, [], []))
         self._offers_root: Optional[Number] = None
 
     # ------------------------------------------------------------------------------------
@@ -112,12 +117,12 @@ class PlannerView:
 
     @property
     def solved(self) -> bool:
-        return self._state.solved
+        return self._status[self._root] == _SOLVED
 
     @property
     def dead_end(self) -> bool:
         """The root can no longer be solved."""
-        return not self._state.solved and self._costs.remaining == INF
+        return self._status[self._root] != _SOLVED and self._costs.remaining == INF
 
     @property
     def remaining_cost(self) -> Optional['Cost']:
@@ -267,7 +272,7 @@ class PlannerView:
             for i in toggled | touched:
                 at = bisect.bisect_left(ids, i)
                 here = at < len(ids) and ids[at] == i
-                if on(i):
+                if on[i]:
                     r = regret[i]
                     offer = (items[i], None if r == INF or root == INF else root + r)
                     if here:
