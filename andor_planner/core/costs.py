@@ -458,15 +458,23 @@ class CostModel:
         (n_nodes, at_rank, alpha, beta, parent, frame, chain_of, status, can_run,
          node_own, arc_own, producers, ext_plain, ext_chain, fin, raises,
          rank) = self._below_statics
-        heap, queued = self._below_seeds(dirty_nodes, dirty_arcs)
+        heap = self._below_seeds(dirty_nodes, dirty_arcs)
         heappush, heappop = heapq.heappush, heapq.heappop
         chain_value = self._chain_value
         changed: list[int] = []
         moved: list[tuple[Chain, int]] = []
         inf_moved: list[int] = []
+        # An item may be pushed more than once; what it raises ranks above it, so its
+        # copies pop one after the other and all but the first are skipped.
+        last, count = -1, 0
         # The two formulas (`_node_rel`, `_arc_rel`) inline: this loop is the hot path.
         while heap:
-            item = at_rank[heappop(heap)]
+            r = heappop(heap)
+            if r == last:
+                continue
+            last = r
+            count += 1
+            item = at_rank[r]
             if item < n_nodes:
                 st = status[item]
                 if st == SOLVED:
@@ -505,42 +513,30 @@ class CostModel:
             if f >= 0 and (old_a != INF and old_b != INF) != (a != INF and b != INF):
                 self._mixed(f, 1 if a != INF and b != INF else -1)
             if item >= n_nodes:
-                r = rank[parent[item - n_nodes]]
-                if r not in queued:
-                    queued.add(r)
-                    heappush(heap, r)
+                heappush(heap, rank[parent[item - n_nodes]])
                 continue
             if chain_of[item] is None:
                 raised = raises[item]
             else:
                 raised = raises[item] + self._chain_node_moved(item, a, b, moved, inf_moved)
             for r in raised:
-                if r not in queued:
-                    queued.add(r)
-                    heappush(heap, r)
-        self.last_update_size = len(queued)
+                heappush(heap, r)
+        self.last_update_size = count
         return changed, moved, inf_moved
 
     def _below_seeds(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]
-                     ) -> tuple[list[int], set[int]]:
-        """The upward pass's heap of ranks to recompute, and the set of those queued."""
+                     ) -> list[int]:
+        """The upward pass's heap: the ranks of the changed items."""
         rank, n_nodes = self._rank, self._n
-        # Plain loops: a report changes a handful of items, and builtins (map, set) cost
-        # more to set up than they save on so few.
-        queued: set[int] = set()
+        # Plain loops: a report changes a handful of items, and builtins (map) cost more
+        # to set up than they save on so few.
         heap: list[int] = []
         for n in dirty_nodes:
-            r = rank[n]
-            if r not in queued:
-                queued.add(r)
-                heap.append(r)
+            heap.append(rank[n])
         for a in dirty_arcs:
-            r = rank[n_nodes + a]
-            if r not in queued:
-                queued.add(r)
-                heap.append(r)
+            heap.append(rank[n_nodes + a])
         heapq.heapify(heap)
-        return heap, queued
+        return heap
 
     def _chain_node_moved(self, n: int, a: Number, b: Number,
                           moved: list[tuple[Chain, int]], inf_moved: list[int]
@@ -582,7 +578,7 @@ class CostModel:
         """Downwards, parents first. A changed below[p] changes the regret of every arc
         producing p; a changed arc_below changes that arc's regret; a moved chain value
         changes the regrets in the blocks above it that depend on its actual value."""
-        heap, queued = self._regret_seeds(changed, dirty_nodes, moved, inf_moved)
+        heap = self._regret_seeds(changed, dirty_nodes, moved, inf_moved)
         if not heap:
             return
         (n_nodes, at_key, key, regret, arc_regret, producers, inputs, touched_nodes,
@@ -591,9 +587,14 @@ class CostModel:
         heappush, heappop = heapq.heappush, heapq.heappop
         xs: dict[int, Number] = {}
         value_of = self._value
+        last = -1      # copies of a key pop one after the other (as in `_update_below`)
         # The two formulas (`_node_regret`, `_arc_regret`) inline, for plain items.
         while heap:
-            item = at_key[heappop(heap)]
+            k = heappop(heap)
+            if k == last:
+                continue
+            last = k
+            item = at_key[k]
             if item < n_nodes:
                 value = 0 if item == root else INF
                 if value:
@@ -605,10 +606,7 @@ class CostModel:
                 regret[item] = value
                 touched_nodes.add(item)
                 for a in producers[item]:
-                    k = key[n_nodes + a]
-                    if k not in queued:
-                        queued.add(k)
-                        heappush(heap, k)
+                    heappush(heap, key[n_nodes + a])
             else:
                 a = item - n_nodes
                 p = parent[a]
@@ -631,43 +629,34 @@ class CostModel:
                 arc_regret[a] = value
                 touched_arcs.add(a)
                 for i in inputs[a]:
-                    k = key[i]
-                    if k not in queued:
-                        queued.add(k)
-                        heappush(heap, k)
+                    heappush(heap, key[i])
 
     def _regret_seeds(self, changed: list[int], dirty_nodes: Iterable[int],
                       moved: list[tuple[Chain, int]], inf_moved: list[int]
-                      ) -> tuple[list[int], set[int]]:
-        """The downward pass's heap of keys to recompute, and the set of those queued."""
+                      ) -> list[int]:
+        """The downward pass's heap: the keys of the items whose regret may change."""
         n_nodes, producers, key = self._n, self._producers, self._down_key
-        block_arcs = self.chains.block_arcs
-        seeds: list[int] = []
+        heap: list[int] = []
         for item in changed:
             if item < n_nodes:
                 for a in producers[item]:
-                    seeds.append(n_nodes + a)
+                    heap.append(key[n_nodes + a])
             else:
-                seeds.append(item)
+                heap.append(key[item])
         status, was_open = self._status, self._was_open
         for n in dirty_nodes:
             if (status[n] == OPEN) != was_open[n]:
                 was_open[n] = not was_open[n]
                 for a in producers[n]:
-                    seeds.append(n_nodes + a)
-        for chain, pos in moved:
-            mixed = chain.mixed
-            if mixed and mixed[-1] >= pos:
-                for i in mixed[bisect.bisect_left(mixed, pos):]:
-                    seeds.extend(n_nodes + a for a in block_arcs[chain.nodes[i]])
-        for n in inf_moved:
-            seeds.extend(n_nodes + a for a in block_arcs.get(n, ()))
-        queued: set[int] = set()
-        heap: list[int] = []
-        for i in seeds:
-            k = key[i]
-            if k not in queued:
-                queued.add(k)
-                heap.append(k)
+                    heap.append(key[n_nodes + a])
+        if moved or inf_moved:
+            block_arcs = self.chains.block_arcs
+            for chain, pos in moved:
+                mixed = chain.mixed
+                if mixed and mixed[-1] >= pos:
+                    for i in mixed[bisect.bisect_left(mixed, pos):]:
+                        heap.extend(key[n_nodes + a] for a in block_arcs[chain.nodes[i]])
+            for n in inf_moved:
+                heap.extend(key[n_nodes + a] for a in block_arcs.get(n, ()))
         heapq.heapify(heap)
-        return heap, queued
+        return heap
