@@ -114,21 +114,22 @@ class Planner(PlannerView):
             return Outcome.rejected(kind, name, scope, _unknown_agent(agent, self.agents),
                                     agent)
         g = self.graph
+        is_node = kind == NODE
         # A scoped name that exists is the common case (clients echo what was offered).
         found = None if scope is None else (
-            g.node_index if kind == NODE else g.arc_index).get((scope, name))
+            g.node_index if is_node else g.arc_index).get((scope, name))
         if found is None:
             found = self.resolve(kind, name, scope)
             if isinstance(found, Rejection):
                 return Outcome.rejected(kind, name, scope, found, agent)
-            scope = g.scope_of_node(found) if kind == NODE else g.scope_of_arc(found)
+            scope = g.scope_of_node(found) if is_node else g.scope_of_arc(found)
         state = self._state
         rejection = state.why_rejected(kind, found)
         if rejection is not None:
             return Outcome.rejected(kind, name, scope, rejection, agent)
         record = _Accepted(kind, scope, name, agent)
-        state.log, state.effects = record.log, []
-        if kind == NODE:
+        state.log = record.log
+        if is_node:
             state.solve_node(found)
         else:
             state.solve_arc(found)
@@ -137,10 +138,13 @@ class Planner(PlannerView):
         self._accepted += 1
         self._revision += 1
         self.history.append(record)
-        effects = tuple(state.effects)
-        state.log, state.effects = [], []
+        effects = ()
+        if state.effects:
+            effects = tuple(state.effects)
+            state.effects = []
+        state.log = []
         reason = 'accepted'
-        if kind == HYPERARC and agent is not None and agent != self.arc_agent[found]:
+        if not is_node and agent is not None and agent != self.arc_agent[found]:
             reason = f'accepted (done by {agent}, planned for {self.arc_agent[found]})'
         return Outcome(True, kind, name, scope, reason, agent, effects)
 

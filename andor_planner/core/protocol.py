@@ -185,7 +185,10 @@ class ProtocolState:
         self.enabled_changed.clear()
         for n in dirty_nodes:
             arcs.update(producers[n])
-        todo = [lower[a] for a in arcs if lower[a] is not None]
+        todo = []
+        for a in arcs:
+            if lower[a] is not None:
+                todo.append(lower[a])
         nodes = dirty_nodes
         if todo:
             nodes = set(dirty_nodes)
