@@ -155,6 +155,13 @@ class CostModel:
         self.last_update_size = 0
         #: Changes with every update (readers key caches of chain values on it).
         self.version = 0
+        # Scratch containers of `update`, reused (a report allocates next to nothing that
+        # the garbage collector would have to scan): the two heaps, what the upward pass
+        # changed (see `_update_below`), and chain values asked for by the downward one.
+        self._below_heap: list[int] = []
+        self._regret_heap: list[int] = []
+        self._changes: tuple[list[int], list[tuple[Chain, int]], list[int]] = ([], [], [])
+        self._xs: dict[int, Number] = {}
         #: Nodes and arcs whose regret changed since a reader last took them.
         self.touched_nodes: set[int] = set()
         self.touched_arcs: set[int] = set()
@@ -461,9 +468,10 @@ class CostModel:
         heap = self._below_seeds(dirty_nodes, dirty_arcs)
         heappush, heappop = heapq.heappush, heapq.heappop
         chain_value = self._chain_value
-        changed: list[int] = []
-        moved: list[tuple[Chain, int]] = []
-        inf_moved: list[int] = []
+        changed, moved, inf_moved = self._changes
+        changed.clear()
+        moved.clear()
+        inf_moved.clear()
         # An item may be pushed more than once; what it raises ranks above it, so its
         # copies pop one after the other and all but the first are skipped.
         last, count = -1, 0
@@ -530,7 +538,7 @@ class CostModel:
         rank, n_nodes = self._rank, self._n
         # Plain loops: a report changes a handful of items, and builtins (map) cost more
         # to set up than they save on so few.
-        heap: list[int] = []
+        heap = self._below_heap         # (empty: every pass pops it to the end)
         for n in dirty_nodes:
             heap.append(rank[n])
         for a in dirty_arcs:
@@ -585,7 +593,9 @@ class CostModel:
          touched_arcs, status, parent, node_own, dp_users, alpha, beta, frame, x_inf,
          root) = self._regret_statics
         heappush, heappop = heapq.heappush, heapq.heappop
-        xs: dict[int, Number] = {}
+        xs = self._xs
+        if xs:
+            xs.clear()
         value_of = self._value
         last = -1      # copies of a key pop one after the other (as in `_update_below`)
         # The two formulas (`_node_regret`, `_arc_regret`) inline, for plain items.
@@ -636,7 +646,7 @@ class CostModel:
                       ) -> list[int]:
         """The downward pass's heap: the keys of the items whose regret may change."""
         n_nodes, producers, key = self._n, self._producers, self._down_key
-        heap: list[int] = []
+        heap = self._regret_heap        # (empty: every pass pops it to the end)
         for item in changed:
             if item < n_nodes:
                 for a in producers[item]:
