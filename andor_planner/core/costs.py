@@ -521,7 +521,7 @@ class CostModel:
             if f >= 0 and (old_a != INF and old_b != INF) != (a != INF and b != INF):
                 self._mixed(f, 1 if a != INF and b != INF else -1)
             if item >= n_nodes:
-                heappush(heap, rank[parent[item - n_nodes]])
+                heappush(heap, rank[parent[arc]])
                 continue
             if chain_of[item] is None:
                 raised = raises[item]

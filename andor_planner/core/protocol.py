@@ -123,6 +123,7 @@ class ProtocolState:
         self._run(self._activate_steps(0))
         self.log, self.effects = [], []
         self.dirty_nodes, self.dirty_arcs = set(), set()
+        self._spare_dirty: tuple[set[int], set[int]] = (set(), set())
         self.enabled_changed = set()
         self._rebuild_offered()
 
@@ -234,10 +235,14 @@ class ProtocolState:
 
     def take_changes(self) -> tuple[set[int], set[int]]:
         """The nodes and arcs changed since the last call (for the cost model); brings
-        the offered items up to date first."""
+        the offered items up to date first. The sets returned are valid until the next
+        call (two pairs of sets take turns: no new sets per report)."""
         self._refresh_offered()
         changed = self.dirty_nodes, self.dirty_arcs
-        self.dirty_nodes, self.dirty_arcs = set(), set()
+        self.dirty_nodes, self.dirty_arcs = self._spare_dirty
+        self.dirty_nodes.clear()
+        self.dirty_arcs.clear()
+        self._spare_dirty = changed
         return changed
 
     # ------------------------------------------------------------------------------------
