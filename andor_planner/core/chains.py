@@ -174,7 +174,31 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
     MIN_CHAIN long are then checked (`_slopes`) and kept.
     """
     n_arcs = len(inputs)
-    height = [0] * (n_nodes + n_arcs)
+    height = _heights(n_nodes, producers, inputs, order)
+    private_of, privates = _privates(n_nodes, root, producers, dp_users, parent,
+                                     node_instance, order)
+    spine_of, up, blocks = _proposals(n_nodes, producers, inputs, order, height,
+                                      private_of, privates)
+    out = ChainStructure(frame=[-1] * (n_nodes + n_arcs), fin=[-1] * n_arcs, ext_plain=[],
+                         ext_chain=[], chains=[], chain_of=[None] * n_nodes,
+                         pos_of=[-1] * n_nodes, ext_users={}, block_arcs={})
+    for bottom in range(n_nodes):
+        if up[bottom] < 0 or spine_of[bottom] >= 0:
+            continue
+        nodes = [bottom]
+        while up[nodes[-1]] >= 0:
+            nodes.append(up[nodes[-1]])
+        if len(nodes) >= MIN_CHAIN:
+            _keep_checked_pieces(out, nodes, n_nodes, privates, producers, inputs, blocks)
+    _split_inputs(out, n_nodes, inputs)
+    _note_outside_users(out, n_nodes, dp_users)
+    return out
+
+
+def _heights(n_nodes: int, producers: Sequence[tuple[int, ...]],
+             inputs: Sequence[tuple[int, ...]], order: Sequence[int]) -> list[int]:
+    """Per item: the length of the longest path below it (leaves 0)."""
+    height = [0] * (n_nodes + len(inputs))
     for item in order:
         best = -1
         if item < n_nodes:
@@ -186,11 +210,19 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
                 if height[i] > best:
                     best = height[i]
         height[item] = best + 1
-    # Privates: a node all of whose users produce the same node p, in p's graph instance,
-    # belongs to p's block (one level only: deeper nesting would fold a whole chain into
-    # one block). Parents come first in reverse order, so p's own status is known.
+    return height
+
+
+def _privates(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
+              dp_users: Sequence[tuple[int, ...]], parent: Sequence[int],
+              node_instance: Sequence[int], order: Sequence[int]
+              ) -> tuple[list[int], dict[int, list[int]]]:
+    """Privates: a node all of whose users produce the same node p, in p's graph instance,
+    belongs to p's block (one level only: deeper nesting would fold a whole chain into
+    one block). Returns the owner of every node (-1: none) and the privates of owners."""
     private_of = [-1] * n_nodes
     privates: dict[int, list[int]] = {}
+    # Parents come first in reverse order, so p's own status is known.
     for item in reversed(order):
         if item >= n_nodes:
             continue
@@ -200,14 +232,22 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
         p = parent[users[0]]
         if private_of[p] >= 0 or node_instance[p] != node_instance[item]:
             continue
-        for a in users:
+        for a in users:       # (a loop, not all(): this runs once per node on loading)
             if parent[a] != p:
                 break
         else:
             private_of[item] = p
             privates.setdefault(p, []).append(item)
+    return private_of, privates
 
-    # Proposals: owner -> spine.
+
+def _proposals(n_nodes: int, producers: Sequence[tuple[int, ...]],
+               inputs: Sequence[tuple[int, ...]], order: Sequence[int], height: list[int],
+               private_of: list[int], privates: dict[int, list[int]]
+               ) -> tuple[list[int], list[int], dict[int, list[int]]]:
+    """Each owner proposes the highest input of its block (not one of its privates, not
+    proposed by another) as its spine. Returns the spine of every node, the node every
+    spine is proposed by (-1: none), and the arcs of every proposing owner's block."""
     spine_of = [-1] * n_nodes
     up = [-1] * n_nodes
     blocks: dict[int, list[int]] = {}
@@ -219,78 +259,77 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
             arcs.extend(producers[m])
         if len(arcs) > MAX_BLOCK:
             continue
-        mine = private_of
         best, best_height = -1, 0
         for a in arcs:
             for i in inputs[a]:
-                if height[i] > best_height and up[i] < 0 and mine[i] != item:
+                if height[i] > best_height and up[i] < 0 and private_of[i] != item:
                     best, best_height = i, height[i]
         if best >= 0:
             spine_of[item], up[best] = best, item
             blocks[item] = arcs
+    return spine_of, up, blocks
 
-    frame = [-1] * (n_nodes + n_arcs)
-    fin = [-1] * n_arcs
-    block_arcs: dict[int, tuple[int, ...]] = {}
-    chain_of: list[Optional[Chain]] = [None] * n_nodes
-    pos_of = [-1] * n_nodes
-    chains: list[Chain] = []
 
-    def keep(nodes: list[int]) -> None:
-        chain = Chain(nodes)
-        chains.append(chain)
-        for pos, n in enumerate(nodes):
-            chain_of[n], pos_of[n] = chain, pos
-        for c, p in zip(nodes, nodes[1:]):
-            node_slope, arc_fin = links[p]
-            frame[p] = c
-            for m, s in node_slope.items():
-                if s:
-                    frame[m] = c
-            for a, i in arc_fin.items():
-                frame[n_nodes + a] = c
-                fin[a] = i
-            block_arcs[c] = tuple(blocks[p])
-
+def _keep_checked_pieces(out: ChainStructure, nodes: list[int], n_nodes: int,
+                         privates: dict[int, list[int]],
+                         producers: Sequence[tuple[int, ...]],
+                         inputs: Sequence[tuple[int, ...]],
+                         blocks: dict[int, list[int]]) -> None:
+    """Check each link of a proposed chain; one that does not hold ends a piece of it.
+    Pieces at least MIN_CHAIN long are kept."""
     links: dict[int, tuple[dict[int, int], dict[int, int]]] = {}
-    for bottom in range(n_nodes):
-        if up[bottom] < 0 or spine_of[bottom] >= 0:
+    piece = [nodes[0]]
+    for c, p in zip(nodes, nodes[1:]):
+        slopes = _slopes(c, p, privates.get(p, ()), producers, inputs)
+        if slopes is None:
+            if len(piece) >= MIN_CHAIN:
+                _keep(out, piece, links, n_nodes, blocks)
+            piece = [p]
             continue
-        nodes = [bottom]
-        while up[nodes[-1]] >= 0:
-            nodes.append(up[nodes[-1]])
-        if len(nodes) < MIN_CHAIN:
-            continue
-        # Check each link; one that does not hold ends a piece of the chain.
-        piece = [bottom]
-        for c, p in zip(nodes, nodes[1:]):
-            slopes = _slopes(c, p, privates.get(p, ()), producers, inputs)
-            if slopes is None:
-                if len(piece) >= MIN_CHAIN:
-                    keep(piece)
-                piece = [p]
-                continue
-            links[p] = slopes
-            piece.append(p)
-        if len(piece) >= MIN_CHAIN:
-            keep(piece)
+        links[p] = slopes
+        piece.append(p)
+    if len(piece) >= MIN_CHAIN:
+        _keep(out, piece, links, n_nodes, blocks)
 
-    ext_plain: list[tuple[int, ...]] = []
-    ext_chain: list[tuple[int, ...]] = []
+
+def _keep(out: ChainStructure, nodes: list[int],
+          links: dict[int, tuple[dict[int, int], dict[int, int]]], n_nodes: int,
+          blocks: dict[int, list[int]]) -> None:
+    """Keep a chain: its tree, and the frames of the blocks along it."""
+    chain = Chain(nodes)
+    out.chains.append(chain)
+    frame = out.frame
+    for pos, n in enumerate(nodes):
+        out.chain_of[n], out.pos_of[n] = chain, pos
+    for c, p in zip(nodes, nodes[1:]):
+        node_slope, arc_fin = links[p]
+        frame[p] = c
+        for m, slope in node_slope.items():
+            if slope:
+                frame[m] = c
+        for a, i in arc_fin.items():
+            frame[n_nodes + a] = c
+            out.fin[a] = i
+        out.block_arcs[c] = tuple(blocks[p])
+
+
+def _split_inputs(out: ChainStructure, n_nodes: int,
+                  inputs: Sequence[tuple[int, ...]]) -> None:
+    """Per arc, the inputs other than the framed one: plain values or chain nodes."""
     relative_input = [False] * n_nodes
-    for chain in chains:
+    for chain in out.chains:
         for n in chain.nodes[1:]:
             relative_input[n] = True
+    frame, fin = out.frame, out.fin
     none: tuple[int, ...] = ()
-    for a in range(n_arcs):
-        ins = inputs[a]
+    for a, ins in enumerate(inputs):
         f = fin[a]
         for i in ins:
             if i == f or relative_input[i]:
                 break
         else:                                  # the common case: every input plain
-            ext_plain.append(ins)
-            ext_chain.append(none)
+            out.ext_plain.append(ins)
+            out.ext_chain.append(none)
             continue
         plain, chained, framed = [], [], 0
         for i in ins:
@@ -304,17 +343,20 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
                 plain.append(i)
         if f >= 0 and framed != 1:    # pragma: no cover - checked by _slopes
             raise AssertionError('an arc uses its framed input twice')
-        ext_plain.append(tuple(plain))
-        ext_chain.append(tuple(chained))
-    ext_users: dict[int, tuple[int, ...]] = {}
-    for chain in chains:
+        out.ext_plain.append(tuple(plain))
+        out.ext_chain.append(tuple(chained))
+
+
+def _note_outside_users(out: ChainStructure, n_nodes: int,
+                        dp_users: Sequence[tuple[int, ...]]) -> None:
+    """Per chain node, the arcs using it outside the block it frames (they must be
+    recomputed when its value moves)."""
+    for chain in out.chains:
         for pos, n in enumerate(chain.nodes):
-            outside = tuple(a for a in dp_users[n] if frame[n_nodes + a] != n)
+            outside = tuple(a for a in dp_users[n] if out.frame[n_nodes + a] != n)
             if outside:
-                ext_users[n] = outside
+                out.ext_users[n] = outside
                 chain.ext.append(pos)
-    return ChainStructure(frame, fin, ext_plain, ext_chain, chains, chain_of, pos_of,
-                          ext_users, block_arcs)
 
 
 def _slopes(c: int, p: int, mine: Sequence[int], producers: Sequence[tuple[int, ...]],
