@@ -166,23 +166,12 @@ class CostModel:
         self.touched_nodes: set[int] = set()
         self.touched_arcs: set[int] = set()
         c = self.chains
-        rank = self._rank
-        #: Per node: the ranks of the arcs whose below moves with its absolute value (the
-        #: arcs using it, but for those framed by it: they are relative to it).
-        self._raises: tuple[tuple[int, ...], ...] = tuple(
-            tuple(rank[n_nodes + u] for u in users if c.frame[n_nodes + u] != n)
-            for n, users in enumerate(self._dp_users))
-        #: Per item: its key in the downward (regret) heap, which pops parents first.
-        self._down_key = ints[:]
-        for r, item in enumerate(reversed(order)):
-            self._down_key[item] = ints[r]
-        self._at_down_key = order[::-1]
         # What the two passes read, in one attribute (these containers are only ever
         # changed in place).
         self._below_statics = (
             n_nodes, self._at_rank, self.alpha, self.beta, self._parent, c.frame,
             c.chain_of, self._status, self._can_run, self.node_own, self.arc_own,
-            self._producers, c.ext_plain, c.ext_chain, c.fin, self._raises, rank)
+            self._producers, c.ext_plain, c.ext_chain, c.fin, self._dp_users, self._rank)
         # below[root], read before every report: the root is the top of its chain if it
         # is on one (nothing uses it), so its value is the chain tree's root.
         root_chain = c.chain_of[g.root]
@@ -190,7 +179,7 @@ class CostModel:
         self._remaining_in, self._remaining_at = (
             (self.beta, g.root) if root_chain is None else (root_chain.tb, 1))
         self._regret_statics = (
-            n_nodes, self._at_down_key, self._down_key, self.regret, self.arc_regret,
+            n_nodes, self._at_rank, self._rank, self.regret, self.arc_regret,
             self._producers, self.inputs, self.touched_nodes, self.touched_arcs,
             self._status, self._parent, self.node_own, self._dp_users, self.alpha, self.beta,
             c.frame, self.x_inf, self._root)
@@ -463,7 +452,7 @@ class CostModel:
         whose value may have moved, and the spines whose value became or stopped being
         INF."""
         (n_nodes, at_rank, alpha, beta, parent, frame, chain_of, status, can_run,
-         node_own, arc_own, producers, ext_plain, ext_chain, fin, raises,
+         node_own, arc_own, producers, ext_plain, ext_chain, fin, dp_users,
          rank) = self._below_statics
         heap = self._below_seeds(dirty_nodes, dirty_arcs)
         heappush, heappop = heapq.heappush, heapq.heappop
@@ -523,12 +512,13 @@ class CostModel:
             if item >= n_nodes:
                 heappush(heap, rank[parent[arc]])
                 continue
-            if chain_of[item] is None:
-                raised = raises[item]
-            else:
-                raised = raises[item] + self._chain_node_moved(item, a, b, moved, inf_moved)
-            for r in raised:
-                heappush(heap, r)
+            if chain_of[item] is not None:
+                for r in self._chain_node_moved(item, a, b, moved, inf_moved):
+                    heappush(heap, r)
+            for u in dp_users[item]:
+                # Arcs framed by this node are relative to it: its change is not theirs.
+                if frame[n_nodes + u] != item:
+                    heappush(heap, rank[n_nodes + u])
         self.last_update_size = count
         return changed, moved, inf_moved
 
@@ -589,7 +579,7 @@ class CostModel:
         heap = self._regret_seeds(changed, dirty_nodes, moved, inf_moved)
         if not heap:
             return
-        (n_nodes, at_key, key, regret, arc_regret, producers, inputs, touched_nodes,
+        (n_nodes, at_rank, rank, regret, arc_regret, producers, inputs, touched_nodes,
          touched_arcs, status, parent, node_own, dp_users, alpha, beta, frame, x_inf,
          root) = self._regret_statics
         heappush, heappop = heapq.heappush, heapq.heappop
@@ -597,14 +587,14 @@ class CostModel:
         if xs:
             xs.clear()
         value_of = self._value
-        last = -1      # copies of a key pop one after the other (as in `_update_below`)
+        last = 1       # copies pop one after the other (as in `_update_below`); keys <= 0
         # The two formulas (`_node_regret`, `_arc_regret`) inline, for plain items.
         while heap:
             k = heappop(heap)
             if k == last:
                 continue
             last = k
-            item = at_key[k]
+            item = at_rank[-k]
             if item < n_nodes:
                 value = 0 if item == root else INF
                 if value:
@@ -616,7 +606,7 @@ class CostModel:
                 regret[item] = value
                 touched_nodes.add(item)
                 for a in producers[item]:
-                    heappush(heap, key[n_nodes + a])
+                    heappush(heap, -rank[n_nodes + a])
             else:
                 a = item - n_nodes
                 p = parent[a]
@@ -639,34 +629,35 @@ class CostModel:
                 arc_regret[a] = value
                 touched_arcs.add(a)
                 for i in inputs[a]:
-                    heappush(heap, key[i])
+                    heappush(heap, -rank[i])
 
     def _regret_seeds(self, changed: list[int], dirty_nodes: Iterable[int],
                       moved: list[tuple[Chain, int]], inf_moved: list[int]
                       ) -> list[int]:
-        """The downward pass's heap: the keys of the items whose regret may change."""
-        n_nodes, producers, key = self._n, self._producers, self._down_key
+        """The downward pass's heap: the items whose regret may change, as negative ranks
+        (it pops parents first)."""
+        n_nodes, producers, rank = self._n, self._producers, self._rank
         heap = self._regret_heap        # (empty: every pass pops it to the end)
         for item in changed:
             if item < n_nodes:
                 for a in producers[item]:
-                    heap.append(key[n_nodes + a])
+                    heap.append(-rank[n_nodes + a])
             else:
-                heap.append(key[item])
+                heap.append(-rank[item])
         status, was_open = self._status, self._was_open
         for n in dirty_nodes:
             if (status[n] == OPEN) != was_open[n]:
                 was_open[n] = not was_open[n]
                 for a in producers[n]:
-                    heap.append(key[n_nodes + a])
+                    heap.append(-rank[n_nodes + a])
         if moved or inf_moved:
             block_arcs = self.chains.block_arcs
             for chain, pos in moved:
                 mixed = chain.mixed
                 if mixed and mixed[-1] >= pos:
                     for i in mixed[bisect.bisect_left(mixed, pos):]:
-                        heap.extend(key[n_nodes + a] for a in block_arcs[chain.nodes[i]])
+                        heap.extend(-rank[n_nodes + a] for a in block_arcs[chain.nodes[i]])
             for n in inf_moved:
-                heap.extend(key[n_nodes + a] for a in block_arcs.get(n, ()))
+                heap.extend(-rank[n_nodes + a] for a in block_arcs.get(n, ()))
         heapq.heapify(heap)
         return heap
