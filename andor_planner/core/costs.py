@@ -147,28 +147,42 @@ class CostModel:
         #: Per spine: how many items of the block it frames have alpha and beta finite.
         self.mixed_count: list[int] = [0] * n_nodes
         self.regret: list[Number] = [INF] * n_nodes
+        #: Per node: it was open at the last update (the regrets of the arcs producing a
+        #: node depend on its state only through this).
+        self._was_open: list[bool] = [True] * n_nodes
         self.arc_regret: list[Number] = [INF] * len(g.arcs)
         #: Items whose below was recomputed by the last `update` (a measure of its work).
         self.last_update_size = 0
         #: Changes with every update (readers key caches of chain values on it).
         self.version = 0
+        # Scratch containers of `update`, reused (a report allocates next to nothing that
+        # the garbage collector would have to scan): the two heaps, what the upward pass
+        # changed (see `_update_below`), and chain values asked for by the downward one.
+        self._below_heap: list[int] = []
+        self._regret_heap: list[int] = []
+        self._changes: tuple[list[int], list[tuple[Chain, int]], list[int]] = ([], [], [])
+        self._xs: dict[int, Number] = {}
         #: Nodes and arcs whose regret changed since a reader last took them.
         self.touched_nodes: set[int] = set()
         self.touched_arcs: set[int] = set()
+        c = self.chains
         # What the two passes read, in one attribute (these containers are only ever
         # changed in place).
-        c = self.chains
         self._below_statics = (
-            n_nodes, self._rank, self._at_rank, self.alpha, self.beta, self._dp_users,
-            self._parent, c.frame, c.chain_of, c.pos_of, c.ext_users, self._status,
-            self._can_run, self.node_own, self.arc_own, self._producers, c.ext_plain,
-            c.ext_chain, c.fin)
+            n_nodes, self._at_rank, self.alpha, self.beta, self._parent, c.frame,
+            c.chain_of, self._status, self._can_run, self.node_own, self.arc_own,
+            self._producers, c.ext_plain, c.ext_chain, c.fin, self._dp_users, self._rank)
+        # below[root], read before every report: the root is the top of its chain if it
+        # is on one (nothing uses it), so its value is the chain tree's root.
+        root_chain = c.chain_of[g.root]
+        assert root_chain is None or c.pos_of[g.root] == len(root_chain.nodes) - 1
+        self._remaining_in, self._remaining_at = (
+            (self.beta, g.root) if root_chain is None else (root_chain.tb, 1))
         self._regret_statics = (
-            n_nodes, self._rank, self._at_rank, self.regret, self.arc_regret,
-            self._producers, self.inputs, c.block_arcs,
-            self.touched_nodes, self.touched_arcs, self._status, self._parent,
-            self.node_own, self._dp_users, self.alpha, self.beta, c.frame, self.x_inf,
-            self._root)
+            n_nodes, self._at_rank, self._rank, self.regret, self.arc_regret,
+            self._producers, self.inputs, self.touched_nodes, self.touched_arcs,
+            self._status, self._parent, self.node_own, self._dp_users, self.alpha, self.beta,
+            c.frame, self.x_inf, self._root)
 
     def _topological_order(self, g: 'TaskGraph', ints: list[int]) -> list[int]:
         """Items (nodes 0..N-1, arcs N..) with inputs before arcs and arcs before their
@@ -200,7 +214,7 @@ class CostModel:
     @property
     def remaining(self) -> Number:
         """Least cost of a complete remaining solution (INF: none is left)."""
-        return self.node_below(self._root)
+        return self._remaining_in[self._remaining_at]
 
     def node_cost(self, n: int) -> Number:
         """Least remaining cost of a complete solution that needs node n."""
@@ -386,6 +400,7 @@ class CostModel:
         self.x_inf[:] = [chains.chain_of[n] is not None and absolute[n] == INF
                          for n in range(n_nodes)]
         xs = {n: absolute[n] for n in range(n_nodes)}
+        self._was_open[:] = [st == OPEN for st in self._status]
         for item in reversed(self._at_rank):
             if item < n_nodes:
                 self.regret[item] = self._node_regret(item)
@@ -421,10 +436,11 @@ class CostModel:
     def update(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]) -> None:
         """Recompute only what changes of these nodes' and arcs' state can reach.
 
-        A node's state (solved, feasible) enters the programme through its own below and
-        through the regrets of the arcs producing it; an arc's state through its own
-        below. So the upward pass starts at the changed items, the downward pass at the
-        items whose below changed and at the producers of changed nodes.
+        A node's state (solved, feasible) enters the programme through its own below and,
+        whether it is open, through the regrets of the arcs producing it; an arc's state
+        through its own below. So the upward pass starts at the changed items, the
+        downward pass at the items whose below changed and at the producers of nodes that
+        were opened or closed.
         """
         self.version += 1
         changed, moved, inf_moved = self._update_below(dirty_nodes, dirty_arcs)
@@ -435,32 +451,28 @@ class CostModel:
         """Upwards, inputs first. Returns the items whose map changed, the chain positions
         whose value may have moved, and the spines whose value became or stopped being
         INF."""
-        (n_nodes, rank, at_rank, alpha, beta, dp_users, parent, frame, chain_of, pos_of,
-         ext_users, status, can_run, node_own, arc_own, producers, ext_plain,
-         ext_chain, fin) = self._below_statics
+        (n_nodes, at_rank, alpha, beta, parent, frame, chain_of, status, can_run,
+         node_own, arc_own, producers, ext_plain, ext_chain, fin, dp_users,
+         rank) = self._below_statics
+        heap = self._below_seeds(dirty_nodes, dirty_arcs)
         heappush, heappop = heapq.heappush, heapq.heappop
         chain_value = self._chain_value
-        # Plain loops: a report changes a handful of items, and comprehensions cost more
-        # to set up than they save on so few.
-        queued: set[int] = set()
-        heap: list[int] = []
-        for n in dirty_nodes:
-            r = rank[n]
-            if r not in queued:
-                queued.add(r)
-                heap.append(r)
-        for a in dirty_arcs:
-            r = rank[n_nodes + a]
-            if r not in queued:
-                queued.add(r)
-                heap.append(r)
-        heapq.heapify(heap)
-        changed: list[int] = []
-        moved: list[tuple[Chain, int]] = []
-        inf_moved: list[int] = []
+        changed, moved, inf_moved = self._changes
+        changed.clear()
+        moved.clear()
+        inf_moved.clear()
+        # An item may be pushed more than once; what it raises ranks above it, so its
+        # copies pop one after the other and all but the first are skipped.
+        last, count = -1, 0
+        # The two formulas (`_node_rel`, `_arc_rel`) inline: this loop is the hot path.
         while heap:
-            item = at_rank[heappop(heap)]
-            if item < n_nodes:                       # _node_rel
+            r = heappop(heap)
+            if r == last:
+                continue
+            last = r
+            count += 1
+            item = at_rank[r]
+            if item < n_nodes:
                 st = status[item]
                 if st == SOLVED:
                     a, b = INF, 0
@@ -470,31 +482,25 @@ class CostModel:
                     a = b = INF
                     for x in producers[item]:
                         x += n_nodes
-                        v = alpha[x]
-                        if v < a:
-                            a = v
-                        v = beta[x]
-                        if v < b:
-                            b = v
+                        if alpha[x] < a:
+                            a = alpha[x]
+                        if beta[x] < b:
+                            b = beta[x]
                     own = node_own[item]
                     a, b = own + a, own + b
-            else:                                    # _arc_rel
+            else:
                 arc = item - n_nodes
                 if not can_run[arc]:
                     a = b = INF
                 else:
-                    total = arc_own[arc]
+                    b = arc_own[arc]
                     for i in ext_plain[arc]:
-                        total += beta[i]
+                        b += beta[i]
                     for i in ext_chain[arc]:
-                        total += chain_value(i)
-                    f = fin[arc]
-                    if f < 0:
-                        a, b = INF, total
-                    elif f == frame[item]:
-                        a, b = total, INF
-                    else:
-                        a, b = total + alpha[f], total + beta[f]
+                        b += chain_value(i)
+                    a, f = INF, fin[arc]
+                    if f >= 0:
+                        a, b = (b, INF) if f == frame[item] else (b + alpha[f], b + beta[f])
             old_a, old_b = alpha[item], beta[item]
             if a == old_a and b == old_b:
                 continue
@@ -504,35 +510,52 @@ class CostModel:
             if f >= 0 and (old_a != INF and old_b != INF) != (a != INF and b != INF):
                 self._mixed(f, 1 if a != INF and b != INF else -1)
             if item >= n_nodes:
-                r = rank[parent[item - n_nodes]]
-                if r not in queued:
-                    queued.add(r)
-                    heappush(heap, r)
+                heappush(heap, rank[parent[arc]])
                 continue
-            chain = chain_of[item]
-            if chain is not None:
-                pos = pos_of[item]
-                chain.set(pos, a, b)
-                moved.append((chain, pos))
-                self._track_inf(chain, pos, inf_moved)
-                ext = chain.ext
-                if ext and ext[-1] > pos:
-                    # Chain nodes above moved too: arcs outside the chain that use them.
-                    for i in ext[bisect.bisect_right(ext, pos):]:
-                        for u in ext_users[chain.nodes[i]]:
-                            r = rank[n_nodes + u]
-                            if r not in queued:
-                                queued.add(r)
-                                heappush(heap, r)
+            if chain_of[item] is not None:
+                for r in self._chain_node_moved(item, a, b, moved, inf_moved):
+                    heappush(heap, r)
             for u in dp_users[item]:
                 # Arcs framed by this node are relative to it: its change is not theirs.
                 if frame[n_nodes + u] != item:
-                    r = rank[n_nodes + u]
-                    if r not in queued:
-                        queued.add(r)
-                        heappush(heap, r)
-        self.last_update_size = len(queued)
+                    heappush(heap, rank[n_nodes + u])
+        self.last_update_size = count
         return changed, moved, inf_moved
+
+    def _below_seeds(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]
+                     ) -> list[int]:
+        """The upward pass's heap: the ranks of the changed items."""
+        rank, n_nodes = self._rank, self._n
+        # Plain loops: a report changes a handful of items, and builtins (map) cost more
+        # to set up than they save on so few.
+        heap = self._below_heap         # (empty: every pass pops it to the end)
+        for n in dirty_nodes:
+            heap.append(rank[n])
+        for a in dirty_arcs:
+            heap.append(rank[n_nodes + a])
+        heapq.heapify(heap)
+        return heap
+
+    def _chain_node_moved(self, n: int, a: Number, b: Number,
+                          moved: list[tuple[Chain, int]], inf_moved: list[int]
+                          ) -> tuple[int, ...]:
+        """A chain node got a new map: update its chain's tree and INF flags. Returns the
+        ranks of the arcs outside the chain that use nodes above it (their values moved
+        too)."""
+        chains = self.chains
+        chain, pos = chains.chain_of[n], chains.pos_of[n]
+        chain.set(pos, a, b)
+        moved.append((chain, pos))
+        self._track_inf(chain, pos, inf_moved)
+        ext = chain.ext
+        if not ext or ext[-1] <= pos:
+            return ()
+        rank, n_nodes, ext_users = self._rank, self._n, chains.ext_users
+        raised = []
+        for i in ext[bisect.bisect_right(ext, pos):]:
+            for u in ext_users[chain.nodes[i]]:
+                raised.append(rank[n_nodes + u])
+        return tuple(raised)
 
     def _track_inf(self, chain: Chain, pos: int, inf_moved: list[int]) -> None:
         """Keep `x_inf` of the chain's nodes from pos up; note the ones that changed."""
@@ -553,78 +576,88 @@ class CostModel:
         """Downwards, parents first. A changed below[p] changes the regret of every arc
         producing p; a changed arc_below changes that arc's regret; a moved chain value
         changes the regrets in the blocks above it that depend on its actual value."""
-        (n_nodes, rank, at_rank, regret, arc_regret, producers, inputs,
-         block_arcs, touched_nodes, touched_arcs, status, parent, node_own, dp_users, alpha,
-         beta, frame, x_inf, root) = self._regret_statics
-        heappush, heappop = heapq.heappush, heapq.heappop
-        seeds: list[int] = []
-        for item in changed:
-            if item < n_nodes:
-                for a in producers[item]:
-                    seeds.append(n_nodes + a)
-            else:
-                seeds.append(item)
-        for n in dirty_nodes:
-            for a in producers[n]:
-                seeds.append(n_nodes + a)
-        for chain, pos in moved:
-            mixed = chain.mixed
-            if mixed and mixed[-1] >= pos:
-                for i in mixed[bisect.bisect_left(mixed, pos):]:
-                    seeds.extend(n_nodes + a for a in block_arcs[chain.nodes[i]])
-        for n in inf_moved:
-            seeds.extend(n_nodes + a for a in block_arcs.get(n, ()))
-        if not seeds:
+        heap = self._regret_seeds(changed, dirty_nodes, moved, inf_moved)
+        if not heap:
             return
-        queued: set[int] = set()
-        heap: list[int] = []
-        for i in seeds:
-            r = rank[i]
-            if r not in queued:
-                queued.add(r)
-                heap.append(-r)
-        heapq.heapify(heap)
-        xs: dict[int, Number] = {}
+        (n_nodes, at_rank, rank, regret, arc_regret, producers, inputs, touched_nodes,
+         touched_arcs, status, parent, node_own, dp_users, alpha, beta, frame, x_inf,
+         root) = self._regret_statics
+        heappush, heappop = heapq.heappush, heapq.heappop
+        xs = self._xs
+        if xs:
+            xs.clear()
         value_of = self._value
+        last = 1       # copies pop one after the other (as in `_update_below`); keys <= 0
+        # The two formulas (`_node_regret`, `_arc_regret`) inline, for plain items.
         while heap:
-            item = at_rank[-heappop(heap)]
-            if item < n_nodes:                       # _node_regret
-                if item == root:
-                    value = 0
-                else:
-                    value = INF
+            k = heappop(heap)
+            if k == last:
+                continue
+            last = k
+            item = at_rank[-k]
+            if item < n_nodes:
+                value = 0 if item == root else INF
+                if value:
                     for a in dp_users[item]:
-                        r = arc_regret[a]
-                        if r < value:
-                            value = r
-                if value != regret[item]:
-                    regret[item] = value
-                    touched_nodes.add(item)
-                    for a in producers[item]:
-                        r = rank[n_nodes + a]
-                        if r not in queued:
-                            queued.add(r)
-                            heappush(heap, -r)
-            else:                                    # _arc_regret
+                        if arc_regret[a] < value:
+                            value = arc_regret[a]
+                if value == regret[item]:
+                    continue
+                regret[item] = value
+                touched_nodes.add(item)
+                for a in producers[item]:
+                    heappush(heap, -rank[n_nodes + a])
+            else:
                 a = item - n_nodes
                 p = parent[a]
                 if status[p] != OPEN or regret[p] == INF:
                     value = INF
+                elif frame[item] < 0 and frame[p] < 0:      # both values are their beta
+                    value = INF if beta[item] == INF else \
+                        regret[p] + node_own[p] + beta[item] - beta[p]
+                elif frame[item] >= 0 and frame[item] == frame[p] and beta[item] == INF \
+                        and beta[p] == INF:
+                    # Both shifts of one frame: the frame's value cancels out.
+                    value = INF if alpha[item] == INF or x_inf[frame[item]] else \
+                        regret[p] + node_own[p] + alpha[item] - alpha[p]
                 else:
-                    f = frame[item]
-                    if f >= 0 and f == frame[p] and beta[item] == INF and beta[p] == INF:
-                        ab = alpha[item]
-                        value = INF if ab == INF or x_inf[f] else \
-                            regret[p] + node_own[p] + ab - alpha[p]
-                    else:
-                        ab = value_of(item, xs)
-                        value = INF if ab == INF else \
-                            regret[p] + node_own[p] + ab - value_of(p, xs)
-                if value != arc_regret[a]:
-                    arc_regret[a] = value
-                    touched_arcs.add(a)
-                    for i in inputs[a]:
-                        r = rank[i]
-                        if r not in queued:
-                            queued.add(r)
-                            heappush(heap, -r)
+                    ab = value_of(item, xs)
+                    value = INF if ab == INF else \
+                        regret[p] + node_own[p] + ab - value_of(p, xs)
+                if value == arc_regret[a]:
+                    continue
+                arc_regret[a] = value
+                touched_arcs.add(a)
+                for i in inputs[a]:
+                    heappush(heap, -rank[i])
+
+    def _regret_seeds(self, changed: list[int], dirty_nodes: Iterable[int],
+                      moved: list[tuple[Chain, int]], inf_moved: list[int]
+                      ) -> list[int]:
+        """The downward pass's heap: the items whose regret may change, as negative ranks
+        (it pops parents first)."""
+        n_nodes, producers, rank = self._n, self._producers, self._rank
+        heap = self._regret_heap        # (empty: every pass pops it to the end)
+        for item in changed:
+            if item < n_nodes:
+                for a in producers[item]:
+                    heap.append(-rank[n_nodes + a])
+            else:
+                heap.append(-rank[item])
+        status, was_open = self._status, self._was_open
+        for n in dirty_nodes:
+            if (status[n] == OPEN) != was_open[n]:
+                was_open[n] = not was_open[n]
+                for a in producers[n]:
+                    heap.append(-rank[n_nodes + a])
+        if moved or inf_moved:
+            block_arcs = self.chains.block_arcs
+            for chain, pos in moved:
+                mixed = chain.mixed
+                if mixed and mixed[-1] >= pos:
+                    for i in mixed[bisect.bisect_left(mixed, pos):]:
+                        heap.extend(-rank[n_nodes + a] for a in block_arcs[chain.nodes[i]])
+            for n in inf_moved:
+                heap.extend(-rank[n_nodes + a] for a in block_arcs.get(n, ()))
+        heapq.heapify(heap)
+        return heap

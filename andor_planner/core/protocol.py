@@ -40,6 +40,7 @@ class ProtocolState:
                  auto_solve_parents: bool, lower_leaves: str, failures_to_block: int = 1,
                  unavailable: Optional[dict[str, str]] = None):
         g = self.graph = graph
+        self._root = g.root
         self.auto_solve_parents = auto_solve_parents
         self.lower_leaves = LowerLeaves(lower_leaves)
         if failures_to_block < 1:
@@ -122,6 +123,7 @@ class ProtocolState:
         self._run(self._activate_steps(0))
         self.log, self.effects = [], []
         self.dirty_nodes, self.dirty_arcs = set(), set()
+        self._spare_dirty: tuple[set[int], set[int]] = (set(), set())
         self.enabled_changed = set()
         self._rebuild_offered()
 
@@ -138,30 +140,33 @@ class ProtocolState:
         return existing
 
     def _rebuild_offered(self) -> None:
-        """Instance activity and the offered items, from scratch."""
+        """Instance activity and the offered items, from scratch (refilled in place, so
+        that the view can hold on to them)."""
         g = self.graph
+        refill = self._refill
         #: Per instance: active (its upper arc, and every one above it, feasible and not
         #: solved). Derived, kept current after every change.
-        self.active: list[bool] = [True] * len(g.instances)
+        self.active: list[bool] = refill('active', [True] * len(g.instances))
         for inst in range(1, len(g.instances)):    # upper instances have smaller ids
             upper = self._upper[inst]
             self.active[inst] = self.arc_enabled(upper) and self.active[
                 self._arc_instance[upper]]
         #: The offered nodes and arcs, in file order, and membership by id.
-        self.offered_nodes: list[int] = sorted(
-            n for n in self.feasible_nodes if self.active[self._node_instance[n]])
-        self.offered_arcs: list[int] = sorted(
-            a for a in self.enabled_arcs if self._offered_now(a))
-        self._node_on = [False] * len(g.nodes)
+        self.offered_nodes: list[int] = refill('offered_nodes', sorted(
+            n for n in self.feasible_nodes if self.active[self._node_instance[n]]))
+        self.offered_arcs: list[int] = refill('offered_arcs', sorted(
+            a for a in self.enabled_arcs if self._offered_now(a)))
+        #: Per node and per arc: offered now (what the lists above hold).
+        self.node_on: list[bool] = refill('node_on', [False] * len(g.nodes))
         for n in self.offered_nodes:
-            self._node_on[n] = True
-        self._arc_on = [False] * len(g.arcs)
+            self.node_on[n] = True
+        self.arc_on: list[bool] = refill('arc_on', [False] * len(g.arcs))
         for a in self.offered_arcs:
-            self._arc_on[a] = True
+            self.arc_on[a] = True
         #: Items whose offer started or stopped since a reader last took them (the view
         #: keeps its list of offers with costs from these).
-        self.toggled_nodes: set[int] = set()
-        self.toggled_arcs: set[int] = set()
+        self.toggled_nodes: set[int] = refill('toggled_nodes', set())
+        self.toggled_arcs: set[int] = refill('toggled_arcs', set())
 
     def _offered_now(self, a: int) -> bool:
         return (a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
@@ -177,10 +182,8 @@ class ProtocolState:
         if not dirty_nodes and not dirty_arcs and not self.enabled_changed:
             return
         producers, lower, active = self._producers, self._lower, self.active
-        arcs = set(dirty_arcs)
-        if self.enabled_changed:
-            arcs.update(self.enabled_changed)
-            self.enabled_changed = set()
+        arcs = dirty_arcs | self.enabled_changed
+        self.enabled_changed.clear()
         for n in dirty_nodes:
             arcs.update(producers[n])
         todo = []
@@ -211,14 +214,14 @@ class ProtocolState:
                 for a in instance.arcs:
                     if lower[a] is not None:
                         heapq.heappush(todo, lower[a])
-        status, node_on, of = self.status, self._node_on, self._node_instance
+        status, node_on, of = self.status, self.node_on, self._node_instance
         for n in nodes:
             on = status[n] == FEASIBLE and active[of[n]]
             if on != node_on[n]:
                 node_on[n] = on
                 _toggle(self.offered_nodes, n, on)
                 self.toggled_nodes.add(n)
-        arc_on, enabled, parent, refined = (self._arc_on, self.enabled_arcs, self._parent,
+        arc_on, enabled, parent, refined = (self.arc_on, self.enabled_arcs, self._parent,
                                             self.refined)
         failures, limit, arc_instance = self.failures, self.failures_to_block, \
             self._arc_instance
@@ -232,17 +235,21 @@ class ProtocolState:
 
     def take_changes(self) -> tuple[set[int], set[int]]:
         """The nodes and arcs changed since the last call (for the cost model); brings
-        the offered items up to date first."""
+        the offered items up to date first. The sets returned are valid until the next
+        call (two pairs of sets take turns: no new sets per report)."""
         self._refresh_offered()
         changed = self.dirty_nodes, self.dirty_arcs
-        self.dirty_nodes, self.dirty_arcs = set(), set()
+        self.dirty_nodes, self.dirty_arcs = self._spare_dirty
+        self.dirty_nodes.clear()
+        self.dirty_arcs.clear()
+        self._spare_dirty = changed
         return changed
 
     # ------------------------------------------------------------------------------------
     # queries
     @property
     def solved(self) -> bool:
-        return self.status[self.graph.root] == SOLVED
+        return self.status[self._root] == SOLVED
 
     def instance_active(self, inst: int) -> bool:
         """A lower instance is active while its upper arc is feasible and unsolved."""
@@ -279,10 +286,10 @@ class ProtocolState:
         return a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
 
     def node_offered(self, n: int) -> bool:
-        return self._node_on[n]
+        return self.node_on[n]
 
     def arc_offered(self, a: int) -> bool:
-        return self._arc_on[a]
+        return self.arc_on[a]
 
     def failed_out(self, a: int) -> bool:
         """The arc failed often enough to be blocked."""
@@ -309,7 +316,10 @@ class ProtocolState:
     # why a report cannot be accepted
     def why_rejected(self, kind: str, item: int) -> Optional[Rejection]:
         """None when the item can be reported now, else the rejection."""
-        return self._why_node(item) if kind == NODE else self._why_arc(item)
+        # What is offered can be reported (the common case: clients report offers).
+        if kind == NODE:
+            return None if self.node_on[item] else self._why_node(item)
+        return None if self.arc_on[item] else self._why_arc(item)
 
     def _why_node(self, n: int) -> Optional[Rejection]:
         g = self.graph
@@ -479,14 +489,26 @@ class ProtocolState:
                 stack.append(sub)
 
     def _solve_node_steps(self, n: int) -> Iterator:
-        self._put(_STATUS, n, SOLVED)
-        self._set_discard(_FEASIBLE_SET, n)
+        # _put(_STATUS, n, SOLVED) and _set_discard(_FEASIBLE_SET, n), inline: every
+        # node report starts here.
+        log, status, feasible = self.log, self.status, self.feasible_nodes
+        if status[n] != SOLVED:
+            log.extend((_STATUS, n, status[n]))
+            status[n] = SOLVED
+        self._active.clear()
+        if n in feasible:
+            log.extend((_FEASIBLE_SET, n, True))
+            feasible.discard(n)
         self.dirty_nodes.add(n)
         pending = self.pending
         for a in self._users[n]:
-            self._put(_PENDING, a, pending[a] - 1)
-            if pending[a] == 0:
-                yield self._maybe_enable_steps(a)
+            left = pending[a] - 1           # (a _put that always changes, inline)
+            log.extend((_PENDING, a, left + 1))
+            pending[a] = left
+            if not left:
+                activation = self._maybe_enable(a)
+                if activation is not None:
+                    yield activation
         upper = self.upper_of_root.get(n)
         if upper is not None and not self.arc_solved[upper] and self.arc_enabled(upper):
             self.effects.append(f'lower graph done: hyper-arc {self.graph.arcs[upper].name} '
@@ -515,15 +537,18 @@ class ProtocolState:
             if self.auto_solve_parents:
                 yield self._solve_node_steps(p)
 
-    def _maybe_enable_steps(self, a: int) -> Iterator:
+    def _maybe_enable(self, a: int) -> Optional[Iterator]:
+        """Enable arc a if it can run; the activation of its lower instance that this
+        starts, if any, is returned as the step to run next."""
         if self.pending[a] or self.blocked[a] or self.arc_solved[a]:
-            return
+            return None
         self._set_add(_ENABLED_SET, a)
         self.enabled_changed.add(a)      # its offer may change, its cost does not
-        lower = self.graph.arcs[a].lower
+        lower = self._lower[a]
         if lower is not None and self.status[self._parent[a]] == OPEN and \
                 self._active_now(self._arc_instance[a]):
-            yield self._activate_steps(lower)
+            return self._activate_steps(lower)
+        return None
 
     def _activate_steps(self, inst: int) -> Iterator:
         """A lower instance becomes active: its leaves stand for the upper children."""
