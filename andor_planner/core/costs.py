@@ -30,7 +30,7 @@ import heapq
 from typing import Callable, Iterable, Optional, TYPE_CHECKING
 
 from .chains import Chain, decompose
-from .graph_file import bottom_up, Cost, GraphDescription, producers_by_parent
+from .graph_file import Cost
 from .items import INF, LowerLeaves, Number, Status
 
 if TYPE_CHECKING:   # pragma: no cover
@@ -72,25 +72,6 @@ def format_cost(value) -> str:
     if value is None:
         return 'none'
     return f'{value:.10g}' if isinstance(value, float) else str(value)
-
-
-def static_best_cost(desc: GraphDescription, arc_cost: dict[str, Optional[Cost]]
-                     ) -> Optional[Cost]:
-    """Least cost of a solution of one (clean) file from its initial state; `arc_cost`
-    gives each arc's cost (a refined arc: its lower graph's; None: cannot be done)."""
-    producers = producers_by_parent(desc)
-    own = {n.name: n.cost for n in desc.nodes}
-    memo: dict[str, Number] = {}
-    for top in bottom_up(desc.root, producers):
-        makers = producers.get(top)
-        if not makers:
-            memo[top] = own[top]
-            continue
-        options = [arc_value(INF if arc_cost.get(a.name) is None else arc_cost[a.name],
-                             (memo[c] for c in a.children)) for a in makers]
-        memo[top] = node_value(own[top], min(options))
-    best = memo[desc.root]
-    return None if best == INF else best
 
 
 # ---------------------------------------------------------------------------------------

@@ -119,7 +119,8 @@ def _inside(path: str, folder: str) -> bool:
 
 def _least_cost(desc: GraphDescription, arc_cost: list[Optional[Cost]]) -> Optional[Cost]:
     """Least cost of a solution of one clean file from its initial state, as the planner
-    counts it (`costs.static_best_cost`, here by place over the file's indexed graph);
+    counts it (`costs.arc_value` and `costs.node_value`, by place over the file's indexed
+    graph);
     `arc_cost` gives each arc's cost (a refined arc: its lower graph's; None: cannot be
     done)."""
     g = desc.indexed

@@ -25,7 +25,7 @@ from functools import lru_cache
 from itertools import accumulate, chain, islice, repeat
 from operator import add, itemgetter
 import re
-from typing import Callable, Container, Iterator, NamedTuple, Optional, Union
+from typing import Callable, Iterator, NamedTuple, Optional, Union
 
 from .file_access import FileRefused, read_regular_file
 from .problems import ERROR, Problem, quoted, WARNING
@@ -802,27 +802,6 @@ def producers_by_parent(desc: GraphDescription) -> dict[str, list[ArcDecl]]:
     for arc in desc.arcs:
         producers.setdefault(arc.parent, []).append(arc)
     return producers
-
-
-def bottom_up(start: str, producers: dict[str, list[ArcDecl]],
-              done: Container[str] = ()) -> Iterator[str]:
-    """Nodes from start down (skipping those in `done`), each after all the children of its
-    producers. Iterative: the file is acyclic here, but may be thousands of levels deep."""
-    emitted: set[str] = set()
-    stack = [start]
-    while stack:
-        top = stack[-1]
-        if top in done or top in emitted:
-            stack.pop()
-            continue
-        pending = [c for a in producers.get(top, ()) for c in a.children
-                   if c not in done and c not in emitted]
-        if pending:
-            stack.extend(pending)
-            continue
-        stack.pop()
-        emitted.add(top)
-        yield top
 
 
 def _hint(name: str, known: dict) -> str:
