@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import enum
-from typing import Optional
+from typing import NamedTuple, Optional
 
 
 class RejectionCode(enum.StrEnum):
@@ -59,9 +59,10 @@ class Rejection:
     reason: str
 
 
-@dataclass(frozen=True, slots=True)
-class Outcome:
-    """What became of one report item (or undo/reset)."""
+class Outcome(NamedTuple):
+    """What became of one report item (or undo/reset). Immutable; a named tuple rather
+    than a frozen dataclass because every report makes one, and a frozen dataclass's
+    constructor (a guarded attribute write per field) cost 4 % of a Kitchen run."""
 
     accepted: bool
     action: str              # 'node', 'hyperarc', 'undo', 'reset', ...

@@ -6,8 +6,11 @@ changes nothing.
 """
 from __future__ import annotations
 
+import json
 import os
 import sys
+from typing import Optional
+import urllib.error
 
 import pytest
 
@@ -37,9 +40,22 @@ def test_api_state_holds_the_planners_latest_documents(cell):
     assert state['plan']['schema'] == 'andor_planner/plan/1'
     assert state['plan']['revision'] == state['feasible']['revision']
     assert state['plan']['remaining_cost'] == 4 and len(state['plan']['steps']) == 13
-    picture = get_json(cell.url + 'api/picture')
+    # The picture comes after the state: ~/graph_dot once the dashboard subscribed, then
+    # its layout (503 until then, saying so).
+    picture = wait_until(lambda: picture_if_drawn(cell.url), 'the picture')
     assert picture['layout'] in ('graphviz', 'structured')
     assert picture['items'] == 29      # 15 nodes and 14 hyper-arcs in three instances
+
+
+def picture_if_drawn(url: str) -> Optional[dict]:
+    """GET /api/picture, or None while the dashboard has no picture yet (503)."""
+    try:
+        return get_json(url + 'api/picture')
+    except urllib.error.HTTPError as err:
+        if err.code != 503:
+            raise
+        assert 'no picture yet' in json.loads(err.read())['error']
+        return None
 
 
 def test_a_report_is_answered_with_the_planners_event(cell):
