@@ -13,7 +13,7 @@ from andor_planner.core.graph import check_graph, load_graph
 from andor_planner.core.planner import HYPERARC, NODE, Planner
 from andor_planner.core.problems import GraphLoadError
 
-from planner_snapshots import write_file
+from planner_snapshots import SHARED, write_file
 
 GOOD = '''\
 G 3 r
@@ -347,20 +347,7 @@ def test_warning_unreachable_node(write_graph):
 
 
 def test_warning_node_needed_twice_in_one_solution(write_graph):
-    path = write_graph('G.txt', '''
-        G 4 r
-        r 0
-        a 0
-        b 0
-        c 0
-        h1 2 r 1 -
-        a
-        b
-        h2 1 a 1 -
-        c
-        h3 1 b 1 -
-        c
-    ''')
+    path = write_graph('Shared.txt', SHARED)
     (w,) = warnings_of(path)
     at(w, path, 6, 1)
     assert "node 'c' can be needed twice" in w.message and "'h1'" in w.message
