@@ -27,7 +27,7 @@ from std_msgs.msg import String
 # The subprocess helpers of the ROS tests (environment, entry points, domains).
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 'ros'))
-from ros_harness import (entry_point, ros_environment, SOURCE, Spinner,  # noqa: E402
+from ros_harness import (answers_to, entry_point, ros_environment, Spinner,  # noqa: E402
                          subprocess_domain, unique_namespace, wait_on)
 
 from andor_planner.ros.interface import (ASSIGNMENTS, EVENTS, EVENTS_QOS,  # noqa: E402
@@ -128,12 +128,9 @@ class Watcher(Node):
                 **({'agent': agent} if agent else {})}
         before = len(self.events)
         self.publishers_by_kind[kind].publish(String(data=json.dumps(item)))
-
-        def answers() -> list[dict]:
-            return [e for e in self.events[before:]
-                    if e['source'] == SOURCE[kind] and e.get('name') == name]
-        self.wait_for(lambda: answers(), f'the event for {item}')
-        return answers()[0]
+        self.wait_for(lambda: answers_to(self.events[before:], kind, (name,)),
+                      f'the event for {item}')
+        return answers_to(self.events[before:], kind, (name,))[0]
 
     def play_cheapest(self) -> dict:
         """One step of the golden traces' policy: the cheapest offered item, nodes first on

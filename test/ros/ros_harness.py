@@ -55,6 +55,14 @@ def _reported_name(payload: str) -> Optional[str]:
     return value if isinstance(value, str) else None
 
 
+def answers_to(events: list[dict], kind: str, names: Optional[tuple[str, ...]]) -> list[dict]:
+    """The events answering a report of `kind` that named one of `names` (None: any), in
+    order: events from the report's own topic only, since the node's own events and late
+    answers to other reports may come in between."""
+    return [e for e in events if e['source'] == SOURCE[kind]
+            and (names is None or e.get('name') in names)]
+
+
 def assert_code(event: dict, *codes: str) -> None:
     """The event carries one of `codes`."""
     assert event['code'] in codes, event
@@ -229,11 +237,10 @@ class Probe(Node):
         name = _reported_name(payload)
         self.send(kind, payload)
 
-        def answers() -> list[dict]:
-            return [e for e in self.events[before:] if e['source'] == SOURCE[kind]
-                    and (name is None or e.get('name') in (name, excerpt(payload)))]
-        self.wait_for(lambda: answers(), f'the event for {payload!r}')
-        return answers()[0]
+        names = None if name is None else (name, excerpt(payload))
+        self.wait_for(lambda: answers_to(self.events[before:], kind, names),
+                      f'the event for {payload!r}')
+        return answers_to(self.events[before:], kind, names)[0]
 
     def call(self, service: str) -> Trigger.Response:
         response = self.triggers[service].call(Trigger.Request(), timeout_sec=TIMEOUT)
