@@ -8,6 +8,7 @@ runs on one machine never hear each other. Subprocess tests get LOCALHOST and a 
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 from typing import Iterator
 
@@ -20,7 +21,10 @@ import pytest  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 
-from ros_harness import PlannerUnderTest  # noqa: E402
+from ros_harness import kept_participants, PlannerUnderTest  # noqa: E402
+
+#: The session's exit status, kept for pytest_unconfigure.
+_EXIT_STATUS = pytest.StashKey[int]()
 
 
 @pytest.fixture(scope='session')
@@ -38,3 +42,19 @@ def ros(ros_context) -> Iterator[PlannerUnderTest]:
     under_test = PlannerUnderTest(ros_context)
     yield under_test
     under_test.close()
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """Keep the exit status for pytest_unconfigure."""
+    session.config.stash[_EXIT_STATUS] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config) -> None:
+    """End the process here, results written, if it keeps DDS participants that met a
+    SIGKILLed process (ros_harness.LocalhostRos.close says why): the destructors that run
+    when Python exits would delete them."""
+    if kept_participants():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(config.stash.get(_EXIT_STATUS, 1))

@@ -10,26 +10,23 @@ last messages are still on their way.
 from __future__ import annotations
 
 import contextlib
-import itertools
 import json
-import os
 import signal
 import subprocess
 import threading
-from typing import Iterator, Optional
+from typing import Optional
 
-import rclpy
 from rcl_interfaces.msg import Log
-from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from andor_planner.ros.interface import REPORT_QOS
 
-from ros_harness import entry_point, PLANNER, Probe, Spinner, TIMEOUT
+from ros_harness import entry_point, PLANNER, sigkill, TIMEOUT
 # Re-exported: the reliability tests take all their subprocess helpers from here.
-from ros_harness import ros_environment, unique_namespace  # noqa: F401
+from ros_harness import (localhost_ros, LocalhostRos, ros_environment,  # noqa: F401
+                         unique_namespace)
 
 STOP_TIMEOUT = 20.0
 
@@ -100,6 +97,7 @@ class PlannerProcess:
                  name: str = 'planner_node'):
         self.namespace = namespace
         self.planner = f'{namespace}/andor_planner'
+        self.domain = int(env['ROS_DOMAIN_ID'])
         command = list(prefix or []) + entry_point('planner_node') + [
             '--ros-args', '-r', f'__ns:={namespace}']
         for key, value in parameters.items():
@@ -117,7 +115,7 @@ class PlannerProcess:
     def kill(self) -> None:
         """SIGKILL: no clean-up, no last words."""
         with contextlib.suppress(ProcessLookupError):
-            os.killpg(self.process.pid, signal.SIGKILL)
+            sigkill(self.process, self.domain)
         self.process.wait(timeout=STOP_TIMEOUT)
 
     def stop(self, signum: int = signal.SIGTERM) -> int:
@@ -134,55 +132,3 @@ def _ros_value(value: object) -> str:
     if isinstance(value, bool):
         return 'true' if value else 'false'
     return str(value)
-
-
-class LocalhostRos:
-    """A context of the test's own on `domain` that discovers processes on this machine
-    only, spun in the background; probes for planner processes are made in it."""
-
-    def __init__(self, domain: int):
-        saved = os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
-        # Read when the context and its participant are made; conftest.py set OFF for the
-        # in-process tests.
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.context = Context()
-        try:
-            rclpy.init(context=self.context, domain_id=domain)
-            self.spinner = Spinner(self.context)
-        finally:
-            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
-        self._probes: list[Probe] = []
-        self._names = itertools.count()
-
-    def probe(self, planner: str, connect: bool = True) -> Probe:
-        saved = os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        try:
-            probe = Probe(f'reliability_probe_{next(self._names)}', planner=planner,
-                          context=self.context)
-        finally:
-            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
-        self._probes.append(self.spinner.add(probe))
-        if connect:
-            probe.wait_connected()
-        return probe
-
-    def add(self, node: Node) -> Node:
-        """Spin another node of this context; it is destroyed on close."""
-        self._probes.append(self.spinner.add(node))
-        return node
-
-    def close(self) -> None:
-        self.spinner.stop()
-        for node in self._probes:
-            node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
-@contextlib.contextmanager
-def localhost_ros(domain: int) -> Iterator[LocalhostRos]:
-    ros = LocalhostRos(domain)
-    try:
-        yield ros
-    finally:
-        ros.close()

@@ -4,15 +4,19 @@ Imported by the tests of this folder after conftest.py has set up the ROS enviro
 """
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
+import signal
+import subprocess
 import sys
 import sysconfig
 import threading
 import time
-from typing import Callable, Optional
+from typing import Callable, Iterator, Optional
 
+import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -374,3 +378,105 @@ class PlannerUnderTest:
         self.spinner.stop()
         for node in reversed(self._nodes):
             node.destroy_node()
+
+
+#: Domains on which this test process SIGKILLed a ROS process (see `LocalhostRos.close`).
+_killed_on: set[int] = set()
+#: Contexts whose DDS participant is kept until the process ends (see `LocalhostRos.close`).
+_kept: list[LocalhostRos] = []
+
+
+def sigkill(process: subprocess.Popen, domain: int) -> None:
+    """SIGKILL `process`'s group (it was started in a session of its own) and remember
+    that a ROS process of `domain` died without cleaning up."""
+    _killed_on.add(domain)
+    os.killpg(process.pid, signal.SIGKILL)
+
+
+def kept_participants() -> int:
+    """How many DDS participants this process keeps until it ends (conftest.py then ends
+    the process without deleting them)."""
+    return len(_kept)
+
+
+class LocalhostRos:
+    """A context of the test's own on `domain` that discovers processes on this machine
+    only, spun in the background; probes of processes are made in it.
+
+    Its DDS participant is held by a node without endpoints, so that probes can come and
+    go on one participant (a probe per life of a process that is killed and restarted).
+    """
+
+    def __init__(self, domain: int):
+        self.domain = domain
+        saved = os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+        # Read when the context and its participant (with its first node) are made;
+        # conftest.py set OFF for the in-process tests.
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.context = Context()
+        try:
+            rclpy.init(context=self.context, domain_id=domain)
+            self._holder = Node('participant_holder', context=self.context,
+                                enable_rosout=False, start_parameter_services=False)
+        finally:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
+        self.spinner = Spinner(self.context)
+        self._nodes: list[Node] = []
+        self._names = itertools.count()
+
+    def probe(self, planner: str, connect: bool = True) -> Probe:
+        """A probe of the planner called `planner`, spun here; with `connect`, returned
+        once it has matched the planner's endpoints."""
+        probe = self.add(Probe(f'localhost_probe_{next(self._names)}', planner=planner,
+                               context=self.context))
+        if connect:
+            probe.wait_connected()
+        return probe
+
+    def add(self, node: Node) -> Node:
+        """Spin another node of this context; it is destroyed on close."""
+        self._nodes.append(self.spinner.add(node))
+        return node
+
+    def release(self, node: Node) -> None:
+        """Destroy one node before the others (the probe of a process that is gone). The
+        executor stops first and a new one spins the rest: a node is never destroyed
+        beside a live executor."""
+        self.spinner.stop()
+        self._nodes.remove(node)
+        node.destroy_node()
+        self.spinner = Spinner(self.context)
+        for rest in self._nodes:
+            self.spinner.add(rest)
+
+    def close(self) -> None:
+        """Destroy the nodes; then the participant, unless a ROS process of this domain
+        was SIGKILLed while this process ran.
+
+        Fast DDS 2.14 (as Jazzy ships it) crashed this whole test process, now and then,
+        when it deleted a participant after a peer on the machine had been SIGKILLed: the
+        core dump has SIGSEGV in SharedMemChannelResource::release, locking the
+        participant's own shared-memory port, under DomainParticipantFactory::
+        delete_participant, from rmw_destroy_node of the context's last node. Destroying
+        nodes alone leaves the transports alone, so such a participant is kept, idle,
+        until the test process ends, and conftest.py then ends the process with os._exit
+        so that no destructor deletes it either."""
+        self.spinner.stop()
+        for node in self._nodes:
+            node.destroy_node()
+        self._nodes.clear()
+        if self.domain in _killed_on:
+            _kept.append(self)
+            return
+        self._holder.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@contextlib.contextmanager
+def localhost_ros(domain: int) -> Iterator[LocalhostRos]:
+    """A `LocalhostRos` for the block, closed after it."""
+    ros = LocalhostRos(domain)
+    try:
+        yield ros
+    finally:
+        ros.close()

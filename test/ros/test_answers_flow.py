@@ -25,7 +25,7 @@ from andor_planner.ros.interface import (ANSWER_PATIENCE, ANSWER_WINDOW, EVENTS,
 
 from reliability_harness import (EventLog, localhost_ros, PlannerProcess, ros_environment,
                                  unique_namespace)
-from ros_harness import subprocess_domain, TIMEOUT
+from ros_harness import sigkill, subprocess_domain, TIMEOUT
 
 KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -38,6 +38,7 @@ class Cell:
     """The node, a stuck client, and in this process a reporter and a live subscriber."""
 
     def __init__(self, tmp_path, ros, domain: int):
+        self.domain = domain
         top = write_table(str(tmp_path / 'graph'), 2, hierarchical=True)
         env = ros_environment(tmp_path, domain)
         self.node = PlannerProcess(tmp_path, env, unique_namespace('flow'),
@@ -72,7 +73,7 @@ class Cell:
             time.sleep(0.05)
 
     def close(self) -> None:
-        os.killpg(self.stuck.pid, signal.SIGKILL)
+        sigkill(self.stuck, self.domain)
         self.stuck.wait(timeout=TIMEOUT)
         self.node.close()
 

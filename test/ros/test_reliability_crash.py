@@ -27,7 +27,8 @@ from andor_planner.core.journal import read_journal
 from andor_planner.core.planner import Item, Planner
 from andor_planner.core.session import replay
 
-from reliability_harness import localhost_ros, PlannerProcess, ros_environment, unique_namespace
+from reliability_harness import (localhost_ros, LocalhostRos, PlannerProcess, ros_environment,
+                                 unique_namespace)
 from ros_harness import as_json, Probe, subprocess_domain
 
 SEED = 20260614
@@ -141,13 +142,13 @@ def test_sigkill_at_random_points_and_restart_resumes_from_the_journal(tmp_path)
     domain = subprocess_domain()
     env = ros_environment(tmp_path, domain)
     kill_points: collections.Counter[str] = collections.Counter()
-    for life in range(KILLS + 1):
-        node = PlannerProcess(tmp_path, env, unique_namespace('crash'),
-                              {'graph_file': top, 'journal_file': journal})
-        # A probe participant of its own per life: one that outlived a SIGKILLed node was
-        # seen to take 3 to 6 s to discover its successor on the same ports.
-        try:
-            with localhost_ros(domain) as ros:
+    # One participant for all lives, a probe per life (and a namespace per life, so that a
+    # probe never hears the last messages of a killed process).
+    with localhost_ros(domain) as ros:
+        for life in range(KILLS + 1):
+            node = PlannerProcess(tmp_path, env, unique_namespace('crash'),
+                                  {'graph_file': top, 'journal_file': journal})
+            try:
                 probe = ros.probe(node.planner)
                 planner = journal_state(top, journal)
                 assert_node_shows(probe, planner, f'life {life}, after the restart')
@@ -159,16 +160,18 @@ def test_sigkill_at_random_points_and_restart_resumes_from_the_journal(tmp_path)
                     kill_points[drive_then_pick_kill_point(probe, planner, top, rng)] += 1
                     node.kill()
                     assert_journal_kept_what_was_shown(probe, top, journal)
+                    ros.release(probe)
                     continue
                 # The last life: the run completes.
                 while not planner.solved:
                     report_and_wait(probe, planner)
                 assert_node_shows(probe, planner, 'the end of the run')
                 assert probe.feasible['solved'] is True
-            assert node.stop(signal.SIGTERM) == 0
-            assert 'Traceback' not in node.log()
-        finally:
-            node.close()
+                ros.release(probe)
+                assert node.stop(signal.SIGTERM) == 0
+                assert 'Traceback' not in node.log()
+            finally:
+                node.close()
     assert journal_state(top, journal).solved
     assert sum(kill_points.values()) == KILLS
     # The seed must reach every kind of kill point, or the test proves less than it says.
@@ -217,22 +220,22 @@ def test_sigkill_across_resets_and_a_graph_switch_resumes_what_was_published(tmp
     command_line = {'graph_file': first, 'journal_file': journal}
     shown: Optional[dict] = None
 
-    def life(drive) -> str:
+    def life(ros: LocalhostRos, drive) -> str:
         """Start the node, check it resumed what was shown, drive it, SIGKILL it; return
         its log."""
         nonlocal shown
         node = PlannerProcess(tmp_path, env, unique_namespace('segments'), command_line)
         try:
-            with localhost_ros(domain) as ros:
-                probe = ros.probe(node.planner)
-                planner = resumed_from(journal)
-                restarted = settled(probe, planner, 'after the restart')
-                if shown is not None:
-                    assert restarted == shown, 'the restart does not show what was published'
-                plan = json.loads(probe.call('get_plan').message)
-                assert plan == as_json(plan_document(planner))
-                shown = drive(probe, planner)
-                node.kill()
+            probe = ros.probe(node.planner)
+            planner = resumed_from(journal)
+            restarted = settled(probe, planner, 'after the restart')
+            if shown is not None:
+                assert restarted == shown, 'the restart does not show what was published'
+            plan = json.loads(probe.call('get_plan').message)
+            assert plan == as_json(plan_document(planner))
+            shown = drive(probe, planner)
+            node.kill()
+            ros.release(probe)
             return node.log()
         finally:
             node.close()
@@ -264,16 +267,16 @@ def test_sigkill_across_resets_and_a_graph_switch_resumes_what_was_published(tmp
         assert probe.set_planner_parameter('graph_file', first).successful
         return shown    # killed before the switch is known to be done: see below
 
-    life(reset_then_play)
-    assert os.path.exists(f'{journal}.1'), 'the reset started no segment'
-    life(switch_then_play)
-    log = life(reset_on_the_second_graph)
-    assert 'which the run had switched to' in log and f'graph_file is now {second}' in log
-    life(switch_in_flight)
-    shown_before_the_switch = shown
-    node = PlannerProcess(tmp_path, env, unique_namespace('segments'), command_line)
-    try:
-        with localhost_ros(domain) as ros:
+    with localhost_ros(domain) as ros:
+        life(ros, reset_then_play)
+        assert os.path.exists(f'{journal}.1'), 'the reset started no segment'
+        life(ros, switch_then_play)
+        log = life(ros, reset_on_the_second_graph)
+        assert 'which the run had switched to' in log and f'graph_file is now {second}' in log
+        life(ros, switch_in_flight)
+        shown_before_the_switch = shown
+        node = PlannerProcess(tmp_path, env, unique_namespace('segments'), command_line)
+        try:
             probe = ros.probe(node.planner)
             planner = resumed_from(journal)
             restarted = settled(probe, planner, 'after the switch in flight')
@@ -285,7 +288,8 @@ def test_sigkill_across_resets_and_a_graph_switch_resumes_what_was_published(tmp
             while not planner.solved:
                 report_and_wait(probe, planner)
             assert settled(probe, planner, 'the end')['solved'] is True
-        assert node.stop() == 0
-        assert 'Traceback' not in node.log()
-    finally:
-        node.close()
+            ros.release(probe)
+            assert node.stop() == 0
+            assert 'Traceback' not in node.log()
+        finally:
+            node.close()

@@ -18,14 +18,12 @@ import sysconfig
 from typing import Iterator, Optional
 
 import pytest
-import rclpy
-from rclpy.context import Context
 
 from andor_planner.core.graph import load_graph
 from andor_planner.core.session import Session
 from andor_planner.ros.share import default_graph_path
 
-from ros_harness import (entry_point, ExpectedState, Probe, ros_environment, Spinner,
+from ros_harness import (entry_point, ExpectedState, localhost_ros, Probe, ros_environment,
                          subprocess_domain, TIMEOUT, unique_namespace)
 
 SIGNAL_TIMEOUT = 20.0
@@ -69,22 +67,8 @@ def processes(tmp_path) -> Iterator[Processes]:
 @contextlib.contextmanager
 def localhost_probe(domain: int, namespace: str) -> Iterator[Probe]:
     """A probe in a context of its own that discovers processes on this machine only."""
-    saved = os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    context = Context()
-    try:
-        rclpy.init(context=context, domain_id=domain)
-        probe = Probe('process_probe', planner=f'{namespace}/andor_planner', context=context)
-    finally:
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
-    spinner = Spinner(context)
-    spinner.add(probe)
-    try:
-        yield probe
-    finally:
-        spinner.stop()
-        probe.destroy_node()
-        rclpy.try_shutdown(context=context)
+    with localhost_ros(domain) as ros:
+        yield ros.probe(f'{namespace}/andor_planner', connect=False)
 
 
 def stop(process: subprocess.Popen, signum: int) -> int:
