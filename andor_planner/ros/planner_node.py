@@ -52,8 +52,8 @@ from .interface import (ANSWER_PATIENCE, ANSWER_WINDOW, ASSIGNMENTS, DELTA_QOS, 
                         RESET, UNDO)
 from .parameters import (load_agent_config, load_task_graph, LoadedGraph, PARAMETERS,
                          PlannerConfigError)
-from .process import (EXIT_USAGE, ignore_late_interrupts, init_ros, RosArgumentsError,
-                      spin_until_shutdown)
+from .process import (defer_unused_imports, EXIT_USAGE, ignore_late_interrupts, init_ros,
+                      RosArgumentsError, spin_until_shutdown)
 from .share import find_share_directory, ShareNotFoundError
 from .state_out import StateOutput
 from .wire import message_excerpt, report_payload
@@ -732,6 +732,7 @@ def main(args: Optional[list[str]] = None) -> int:
     # applies them), and a hand-over between them waits up to the switch interval: 5 ms by
     # default, which under load was most of a report's latency.
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
+    defer_unused_imports()
     logger = rclpy.logging.get_logger(NODE_NAME)
     try:
         config = os.path.join(find_share_directory().path, 'config')

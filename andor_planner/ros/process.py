@@ -8,8 +8,13 @@ traceback.
 """
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import re
 import signal
+import sys
+import threading
+import types
 from typing import Callable, Optional, Sequence
 
 import rclpy
@@ -43,6 +48,56 @@ def init_ros(args: Optional[Sequence[str]]) -> None:
             raise RosArgumentsError('unknown ROS argument(s): ' + ' '.join(unknown)
                                     + ' (see `--ros-args --help`)') from None
         raise RosArgumentsError(_rcl_text(str(err))) from None
+
+
+#: Modules that ROS's generated message code imports and a node of this package never uses:
+#: every service's type support loads service_msgs' ServiceEventInfo, whose module imports
+#: numpy for a field only service introspection fills in from Python. numpy costs about
+#: 100 ms and 15 MiB of a node's start-up.
+UNUSED_IMPORTS = ('numpy',)
+
+
+class DeferredModule(types.ModuleType):
+    """Stands in `sys.modules` for a module not loaded yet: an ``import`` of it binds this
+    and costs nothing; the first attribute read loads the real module (once, whatever the
+    thread), and every read after that is the real module's.
+
+    (The standard library's `importlib.util.LazyLoader` does not do here: on Python 3.11
+    the import statement itself reads ``__spec__``, which loads the module.)
+    """
+
+    def __init__(self, name: str, file: Optional[str]):
+        super().__init__(name)
+        # What is read of every loaded module without using it: `import` reads __spec__,
+        # `inspect.getmodule` (rclpy's logger calls it on each message) __file__.
+        self.__spec__ = None
+        self.__file__ = file
+        self._deferred_lock = threading.Lock()
+        self._deferred_real: Optional[types.ModuleType] = None
+
+    def __getattr__(self, attr: str):
+        # Called only for what this stand-in lacks, i.e. everything of the real module.
+        if attr.startswith('_deferred_'):
+            raise AttributeError(attr)
+        return getattr(self._deferred_load(), attr)
+
+    def _deferred_load(self) -> types.ModuleType:
+        with self._deferred_lock:
+            if self._deferred_real is None:
+                name = self.__name__
+                if sys.modules.get(name) is self:
+                    del sys.modules[name]
+                self._deferred_real = importlib.import_module(name)
+            return self._deferred_real
+
+
+def defer_unused_imports(names: Sequence[str] = UNUSED_IMPORTS) -> None:
+    """In a node's own process, before ROS starts: each module of `names` that is
+    installed and not loaded yet gets a `DeferredModule` in `sys.modules`."""
+    for name in names:
+        spec = None if name in sys.modules else importlib.util.find_spec(name)
+        if spec is not None:
+            sys.modules[name] = DeferredModule(name, spec.origin)
 
 
 def params_files(args: Sequence[str]) -> list[str]:

@@ -1,0 +1,63 @@
+"""Modules the node's process imports but never uses are loaded only when used
+(process.defer_unused_imports): numpy, which every ROS service's type support imports, is
+15 MiB of the node's memory and 100 ms of its start-up."""
+from __future__ import annotations
+
+import importlib
+import os
+import subprocess
+import sys
+import textwrap
+import types
+
+from andor_planner.ros.process import defer_unused_imports, DeferredModule
+
+#: A pure-Python module of the standard library that nothing in the tests imports.
+SPARE = 'colorsys'
+
+
+def test_a_deferred_module_loads_when_first_used_and_then_is_the_real_one(monkeypatch):
+    monkeypatch.delitem(sys.modules, SPARE, raising=False)
+    defer_unused_imports([SPARE])
+    stand_in = sys.modules[SPARE]
+    assert isinstance(stand_in, DeferredModule)
+    assert importlib.import_module(SPARE) is stand_in     # an import loads nothing
+    assert stand_in.__file__.endswith(f'{SPARE}.py')
+    assert stand_in.rgb_to_hsv(1.0, 0.0, 0.0) == (0.0, 1.0, 1.0)
+    real = sys.modules[SPARE]
+    assert type(real) is types.ModuleType and real is not stand_in
+    assert stand_in.hls_to_rgb is real.hls_to_rgb          # reads go on to the real one
+    assert importlib.import_module(SPARE) is real
+
+
+def test_loaded_or_missing_modules_are_left_alone():
+    loaded = sys.modules['os']
+    defer_unused_imports(['os', 'andor_no_such_module'])
+    assert sys.modules['os'] is loaded
+    assert 'andor_no_such_module' not in sys.modules
+
+
+def test_the_planner_node_process_never_loads_numpy(tmp_path):
+    """The node as `main` makes it (services, parameters, the first publication): numpy is
+    imported by ROS's generated code and never used."""
+    script = textwrap.dedent('''
+        import sys
+        import rclpy
+        from andor_planner.ros.planner_node import PlannerNode
+        from andor_planner.ros.process import defer_unused_imports, DeferredModule
+        defer_unused_imports()
+        rclpy.init()
+        node = PlannerNode(freeze_long_lived=True)
+        node.get_logger().info('up')
+        numpy = sys.modules.get('numpy')
+        print('deferred' if isinstance(numpy, DeferredModule) else type(numpy).__name__)
+        print(numpy._deferred_real is None if isinstance(numpy, DeferredModule) else '-')
+        node.destroy_node()
+        rclpy.try_shutdown()
+    ''')
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='OFF',
+               ROS_LOG_DIR=str(tmp_path / 'log'))
+    done = subprocess.run([sys.executable, '-c', script], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ['deferred', 'True'], done.stdout + done.stderr
