@@ -448,6 +448,8 @@ def run_phases(case: str) -> list[dict]:
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
+    from andor_planner.ros.process import defer_unused_imports
+    defer_unused_imports()      # as the node's main does: numpy only if used
     phase('import rclpy')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
     context = Context()
@@ -456,7 +458,6 @@ def run_phases(case: str) -> list[dict]:
     phase('rclpy init + bare node')
     from andor_planner.core.documents import dumps, feasible_document, plan_summary
     from andor_planner.core.feasible_delta import FeasibleWriter
-    from andor_planner.core.dot import to_dot
     from andor_planner.core.session import Session
     from andor_planner.ros.parameters import load_task_graph
     phase('import andor_planner')
@@ -470,16 +471,18 @@ def run_phases(case: str) -> list[dict]:
     gc.freeze()     # as the node does here: no full collection over the run in what follows
     session.planner.feasible()
     phase('feasible()')
-    session.planner.plan()
-    phase('plan()')
+    summary = plan_summary(session.planner)
+    phase('plan summary (counted, as the node does)')
     writer = FeasibleWriter(session.planner)
-    summary = plan_summary(session.planner, session.planner.plan())
     text = writer.text(summary)
     phase(f'first ~/feasible text ({len(text)} B)')
     writer.text(summary)
     phase('~/feasible text again (items cached)')
+    session.planner.plan()
+    phase('(plan(), for ~/get_plan)')
     text = dumps(feasible_document(session.planner))
     phase('(the same with feasible_document + dumps)')
+    from andor_planner.core.dot import to_dot
     dot = to_dot(session.planner)
     phase(f'(DOT, built only for a subscriber: {len(dot)} B)')
     del dot, text

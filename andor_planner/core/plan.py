@@ -6,9 +6,9 @@ confirmation a client sends once the node is produced (left out with
 """
 from __future__ import annotations
 
-from typing import Optional, TYPE_CHECKING
+from typing import Iterator, Optional, TYPE_CHECKING
 
-from .items import FEASIBLE, HYPERARC, NODE, PlanStep, SOLVED
+from .items import FEASIBLE, HYPERARC, ItemKind, NODE, PlanStep, SOLVED
 
 if TYPE_CHECKING:   # pragma: no cover
     from .view import PlannerView
@@ -16,10 +16,37 @@ if TYPE_CHECKING:   # pragma: no cover
 
 def least_cost_plan(view: 'PlannerView') -> list[PlanStep]:
     """The steps of the least-cost remaining solution ([] when solved or at a dead end)."""
+    steps: list[PlanStep] = []
+    append = steps.append
+    for kind, i in plan_order(view):
+        if kind is NODE:
+            append(_node_step(view, i))
+        else:
+            item = view.arc_item(i)
+            append(PlanStep(HYPERARC, i, item.scope, item.name, view.arc_own_cost(i),
+                            view.arc_agent[i], view.arc_offered(i)))
+    return steps
+
+
+def plan_extent(view: 'PlannerView', agent: Optional[str]) -> tuple[int, bool]:
+    """How many steps `least_cost_plan` has, and whether one of them is `agent`'s (a node
+    step's agent is None), without making the steps: the node's status fields need no
+    more, and on a big graph the steps and their items are most of the plan's cost."""
+    arc_agent = view.arc_agent
+    count, found = 0, False
+    for kind, i in plan_order(view):
+        count += 1
+        if not found:
+            found = (None if kind is NODE else arc_agent[i]) == agent
+    return count, found
+
+
+def plan_order(view: 'PlannerView') -> Iterator[tuple[ItemKind, int]]:
+    """The kind and id of each step of the least-cost remaining solution, in order
+    (nothing when solved or at a dead end)."""
     g = view.graph
     if view.solved or view.dead_end:
-        return []
-    steps: list[PlanStep] = []
+        return
     seen: set[int] = set()
     # Iterative post-order over needed nodes (hierarchies may be deeper than the recursion
     # limit); an entry (n, None) expands n, (n, arc) emits the steps that complete n.
@@ -35,20 +62,16 @@ def least_cost_plan(view: 'PlannerView') -> list[PlanStep]:
                 continue
             if status == FEASIBLE or not g.nodes[n].producers:
                 if status == FEASIBLE or not view.is_free_lower_leaf(n):
-                    steps.append(_node_step(view, n))
+                    yield NODE, n
                 continue
             best = view.best_producer(n)
             stack.append((n, best))
             stack.extend((i, None) for i in reversed(view.arc_inputs(best)))
         else:
             if not view.is_refined(chosen):
-                item = view.arc_item(chosen)
-                steps.append(PlanStep(HYPERARC, chosen, item.scope, item.name,
-                                      view.arc_own_cost(chosen), view.arc_agent[chosen],
-                                      view.arc_offered(chosen)))
+                yield HYPERARC, chosen
             if not view.auto_solve_parents:
-                steps.append(_node_step(view, n))
-    return steps
+                yield NODE, n
 
 
 def _node_step(view: 'PlannerView', n: int) -> PlanStep:

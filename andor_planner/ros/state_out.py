@@ -179,7 +179,7 @@ class StateOutput:
         return self._compute_summary(planner)
 
     def _compute_summary(self, planner: Planner) -> dict:
-        summary = plan_summary(planner, planner.plan())
+        summary = plan_summary(planner)
         self._summary = (planner, planner.revision, summary, time.monotonic())
         return summary
 

@@ -12,6 +12,7 @@ import random
 
 import pytest
 
+from andor_planner.core.agents import AgentConfig
 from andor_planner.core.documents import dumps, feasible_document, plan_summary
 from andor_planner.core.feasible_delta import (apply_delta, FeasibleWriter,
                                                SCHEMA_FEASIBLE_DELTA, STATUS_KEYS)
@@ -88,6 +89,24 @@ def test_text_is_the_document_and_deltas_lead_from_each_to_the_next(tmp_path, wh
         shown_next = json.loads(text)
         assert apply_delta(shown, delta) == shown_next
         shown = shown_next
+
+
+@pytest.mark.parametrize('options', [
+    {}, {'auto_solve_parents': True}, {'lower_leaves': 'report'},
+    {'agents': AgentConfig(human=None)}, {'agents': AgentConfig(human='robot')}])
+@pytest.mark.parametrize('which', range(3))
+def test_the_summary_counted_without_the_plan_is_the_plans(tmp_path, which, options):
+    """~/feasible's progress and human_needed, counted from the plan's order without its
+    steps, say what the plan itself says, all through a run that goes off the cheapest
+    path, fails, loses an agent, undoes, resets and gets solved."""
+    planner = Planner(load_graph(graphs(tmp_path)[which]), **options)
+    rng = random.Random(which)
+    for _ in range(80):
+        plan = planner.plan()
+        assert plan_summary(planner) == plan_summary(planner, plan)
+        if planner.solved:
+            planner.reset()
+        step(planner, rng)
 
 
 def test_solving_a_step_of_the_best_plan_changes_few_items_of_a_delta(tmp_path):
