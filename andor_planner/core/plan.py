@@ -47,30 +47,36 @@ def plan_order(view: 'PlannerView') -> Iterator[tuple[ItemKind, int]]:
     g = view.graph
     if view.solved or view.dead_end:
         return
+    # Looked up once: at 10 000 legs the walk visits 30 000 nodes.
+    nodes, node_status, free_leaf = g.nodes, view.node_status, view.is_free_lower_leaf
+    best_producer, arc_inputs, is_refined = view.best_producer, view.arc_inputs, \
+        view.is_refined
+    auto_solve_parents = view.auto_solve_parents
     seen: set[int] = set()
     # Iterative post-order over needed nodes (hierarchies may be deeper than the recursion
     # limit); an entry (n, None) expands n, (n, arc) emits the steps that complete n.
     stack: list[tuple[int, Optional[int]]] = [(g.root, None)]
+    pop, push, extend = stack.pop, stack.append, stack.extend
     while stack:
-        n, chosen = stack.pop()
+        n, chosen = pop()
         if chosen is None:
             if n in seen:
                 continue
             seen.add(n)
-            status = view.node_status(n)
+            status = node_status(n)
             if status == SOLVED:
                 continue
-            if status == FEASIBLE or not g.nodes[n].producers:
-                if status == FEASIBLE or not view.is_free_lower_leaf(n):
+            if status == FEASIBLE or not nodes[n].producers:
+                if status == FEASIBLE or not free_leaf(n):
                     yield NODE, n
                 continue
-            best = view.best_producer(n)
-            stack.append((n, best))
-            stack.extend((i, None) for i in reversed(view.arc_inputs(best)))
+            best = best_producer(n)
+            push((n, best))
+            extend([(i, None) for i in reversed(arc_inputs(best))])
         else:
-            if not view.is_refined(chosen):
+            if not is_refined(chosen):
                 yield HYPERARC, chosen
-            if not view.auto_solve_parents:
+            if not auto_solve_parents:
                 yield NODE, n
 
 
