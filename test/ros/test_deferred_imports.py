@@ -1,6 +1,7 @@
 """Modules the node's process imports but never uses are loaded only when used
 (process.defer_unused_imports): numpy, which every ROS service's type support imports, is
-15 MiB of the node's memory and 100 ms of its start-up."""
+15 MiB of the node's memory and 100 ms of its start-up; rosidl_generator_py's code generator,
+which every message type's support imports, 8 MiB and 45 ms."""
 from __future__ import annotations
 
 import importlib
@@ -30,16 +31,31 @@ def test_a_deferred_module_loads_when_first_used_and_then_is_the_real_one(monkey
     assert importlib.import_module(SPARE) is real
 
 
+def test_a_package_used_for_one_attribute_gets_it_without_its_own_code(monkeypatch):
+    for name in ('xmlrpc', 'xmlrpc.client'):
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    defer_unused_imports([], {'xmlrpc': ('client', 'ServerProxy')})
+    stand_in = sys.modules['xmlrpc']
+    assert isinstance(stand_in, DeferredModule)
+    from xmlrpc import ServerProxy
+    assert ServerProxy is sys.modules['xmlrpc.client'].ServerProxy
+    assert stand_in._deferred_real is None, 'the package itself is not loaded yet'
+    assert getattr(stand_in, 'no_such_thing', 'absent') == 'absent'     # now it is
+    assert type(sys.modules['xmlrpc']) is types.ModuleType
+
+
 def test_loaded_or_missing_modules_are_left_alone():
     loaded = sys.modules['os']
-    defer_unused_imports(['os', 'andor_no_such_module'])
+    defer_unused_imports(['os', 'andor_no_such_module'], {'json': ('decoder', 'JSONDecoder')})
     assert sys.modules['os'] is loaded
+    assert type(sys.modules['json']) is types.ModuleType
     assert 'andor_no_such_module' not in sys.modules
 
 
-def test_the_planner_node_process_never_loads_numpy(tmp_path):
-    """The node as `main` makes it (services, parameters, the first publication): numpy is
-    imported by ROS's generated code and never used."""
+def test_the_planner_node_process_never_loads_numpy_nor_the_message_generator(tmp_path):
+    """The node as `main` makes it (services, parameters, the first publication): numpy
+    and rosidl_generator_py's code generator (with its IDL parser, lark) are imported by
+    ROS's generated code and never used."""
     script = textwrap.dedent('''
         import sys
         import rclpy
@@ -52,6 +68,9 @@ def test_the_planner_node_process_never_loads_numpy(tmp_path):
         numpy = sys.modules.get('numpy')
         print('deferred' if isinstance(numpy, DeferredModule) else type(numpy).__name__)
         print(numpy._deferred_real is None if isinstance(numpy, DeferredModule) else '-')
+        generator = sys.modules['rosidl_generator_py']
+        print(isinstance(generator, DeferredModule) and generator._deferred_real is None)
+        print('lark' in sys.modules)
         node.destroy_node()
         rclpy.try_shutdown()
     ''')
@@ -60,4 +79,5 @@ def test_the_planner_node_process_never_loads_numpy(tmp_path):
     done = subprocess.run([sys.executable, '-c', script], env=env, capture_output=True,
                           text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ['deferred', 'True'], done.stdout + done.stderr
+    assert done.stdout.split() == ['deferred', 'True', 'True', 'False'], \
+        done.stdout + done.stderr
