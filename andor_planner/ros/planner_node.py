@@ -445,6 +445,10 @@ class PlannerNode(Node):
         try:
             yield
         except Exception as err:  # noqa: B902 - a bug must cost one request, not the node
+            if not self.context.ok():
+                # A signal shut the context down while this callback ran (the diagnostics
+                # timer, say): its publishers are gone, and that is the shutdown, no bug.
+                return
             self.get_logger().error(f'{what}: internal error {type(err).__name__}: {err}\n'
                                     + traceback.format_exc())
 
