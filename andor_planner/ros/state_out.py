@@ -19,6 +19,7 @@ from rclpy.publisher import Publisher
 from std_msgs.msg import String
 
 from ..core.documents import assignments_document, dumps, plan_summary, scoped_name
+from ..core.dot import to_dot
 from ..core.feasible_delta import FeasibleWriter
 from ..core.planner import Planner
 from .coalescer import Coalescer
@@ -207,8 +208,6 @@ class StateOutput:
         if self._dot_pub.get_subscription_count() == 0:
             self._dot_owed = True       # built when someone subscribes (see _offer_dot)
             return
-        # Imported here: most runs never draw it (the DOT writer is a module of its own).
-        from ..core.dot import to_dot
         self._dot_owed = False
         self._dot_revision = planner.revision
         started = time.monotonic()
