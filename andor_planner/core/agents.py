@@ -56,6 +56,16 @@ class AgentConfig:
             return self.human
         return self.default
 
+    def agents_of_arcs(self, graph: TaskGraph) -> tuple[str, ...]:
+        """`agent_of` every hyper-arc, by id (what a planner is built with)."""
+        if self.assign:
+            return tuple(self.agent_of(graph, arc) for arc in range(len(graph.arcs)))
+        # No assignments: the name's suffix alone decides (no three keys per arc).
+        human, suffix, default = self.human, self.human_suffix, self.default
+        if not (human and suffix):
+            return (default,) * len(graph.arcs)
+        return tuple(human if a.name.endswith(suffix) else default for a in graph.arcs)
+
     def unknown_assignments(self, graph: TaskGraph) -> list[str]:
         """Keys of `assign` that match no hyper-arc of the graph (likely typos)."""
         known = set()

@@ -27,6 +27,7 @@ from __future__ import annotations
 import bisect
 from fractions import Fraction
 import heapq
+from operator import attrgetter
 from typing import Callable, Iterable, Optional, TYPE_CHECKING
 
 from .chains import Chain, decompose
@@ -95,19 +96,24 @@ class CostModel:
         self._root = g.root
         # Leaves of a lower instance stand for the upper arc's children; under 'auto' they
         # are solved for free on activation, so they cost nothing.
-        free = state.lower_leaves_set if lower_leaves == LowerLeaves.AUTO else frozenset()
-        self.node_own: tuple[Cost, ...] = tuple(0 if n.id in free else n.cost
-                                                for n in g.nodes)
-        self.arc_own: tuple[Cost, ...] = tuple(0 if a.lower is not None else a.cost
-                                               for a in g.arcs)
+        node_own = list(map(attrgetter('cost'), g.nodes))
+        if lower_leaves == LowerLeaves.AUTO:
+            for n in state.lower_leaves_set:
+                node_own[n] = 0
+        self.node_own: tuple[Cost, ...] = tuple(node_own)
+        arc_own = list(map(attrgetter('cost'), g.arcs))
+        for inst in g.instances[1:]:        # a refined arc's cost is its lower graph's
+            arc_own[inst.upper_arc] = 0
+        self.arc_own: tuple[Cost, ...] = tuple(arc_own)
+        # The records' fields by id, as the protocol keeps them.
         self.inputs = state.inputs
         self._dp_users = state.dp_users
-        self._parent = tuple(a.parent for a in g.arcs)
-        self._producers = tuple(n.producers for n in g.nodes)
+        self._parent = state.arc_parents
+        self._producers = state.node_producers
         # The protocol refills these in place (never replaces them).
         self._status = state.status
         self._can_run = state.can_run
-        self._users = tuple(n.users for n in g.nodes)
+        self._users = state.node_users
         ints = list(range(n_nodes + len(g.arcs)))
         order = self._topological_order(g, ints)
         # The propagation heaps hold bare ranks (int comparisons are cheaper than tuples).
@@ -118,8 +124,7 @@ class CostModel:
         for r, item in enumerate(order):
             self._rank[item] = ints[r]
         self.chains = decompose(n_nodes, g.root, self._producers, self._dp_users,
-                                self.inputs, self._parent,
-                                tuple(n.instance for n in g.nodes), order)
+                                self.inputs, self._parent, state.node_instances, order)
         total = len(order)
         self.alpha: list[Number] = [INF] * total
         self.beta: list[Number] = [INF] * total

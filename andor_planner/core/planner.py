@@ -63,7 +63,7 @@ class Planner(PlannerView):
                              f'not {lower_leaves!r}')
         agents = agents or AgentConfig()
         with collector_paused():     # like loading: many long-lived objects, no cycles
-            arc_agent = tuple(agents.agent_of(graph, a.id) for a in graph.arcs)
+            arc_agent = agents.agents_of_arcs(graph)
             state = ProtocolState(graph, arc_agent, auto_solve_parents=auto_solve_parents,
                                   lower_leaves=lower_leaves,
                                   failures_to_block=failures_to_block,

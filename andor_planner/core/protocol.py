@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import bisect
 import heapq
+from itertools import repeat
+from operator import attrgetter, is_not
 from typing import Iterator, Optional
 
 from .graph import TaskGraph
@@ -48,33 +50,41 @@ class ProtocolState:
         #: An arc that failed this many times is blocked (not offered, costs infinity).
         self.failures_to_block = failures_to_block
         self.arc_agent = arc_agent
-        self.refined = tuple(a.lower is not None for a in g.arcs)
+        # The records' fields by id, each one C-level pass over the records (a generator
+        # per field costs twice as much, a good share of building a planner).
+        nodes, arcs = g.nodes, g.arcs
+        self._lower = tuple(map(attrgetter('lower'), arcs))
+        self.refined = tuple(map(is_not, self._lower, repeat(None)))
+        self._parent = tuple(map(attrgetter('parent'), arcs))
+        self._node_instance = tuple(map(attrgetter('instance'), nodes))
+        self._arc_instance = tuple(map(attrgetter('instance'), arcs))
+        self._producers = tuple(map(attrgetter('producers'), nodes))
+        self._users = tuple(map(attrgetter('users'), nodes))
+        #: The same tuples for the cost model, which reads them too (made once).
+        self.arc_parents, self.node_producers, self.node_users, self.node_instances = (
+            self._parent, self._producers, self._users, self._node_instance)
         # A refined arc is done by whoever does its lower graph's arcs, not by its agent.
         self._arcs_of_agent: dict[str, list[int]] = {}
-        for arc, agent in zip(g.arcs, arc_agent):
+        for arc, agent in zip(arcs, arc_agent):
             if arc.lower is None:          # (the record's int: no new object per arc)
                 self._arcs_of_agent.setdefault(agent, []).append(arc.id)
         #: Agents marked unavailable, with the reason. The cell's state, not the run's: it
         #: is kept across reset and is not part of the undo history.
         self.unavailable: dict[str, str] = dict(unavailable or {})
         #: What an arc's cost depends on: its children and, refined, its lower root.
-        self.inputs: tuple[tuple[int, ...], ...] = tuple(
-            a.children + ((g.instances[a.lower].root,) if a.lower is not None else ())
-            for a in g.arcs)
-        self.upper_of_root: dict[int, int] = {
-            inst.root: inst.upper_arc for inst in g.instances if inst.upper_arc is not None}
+        inputs = list(map(attrgetter('children'), arcs))
+        self.upper_of_root: dict[int, int] = {}
+        for inst in g.instances[1:]:       # (the refined arcs: a few per hundred)
+            inputs[inst.upper_arc] += (inst.root,)
+            self.upper_of_root[inst.root] = inst.upper_arc
+        self.inputs: tuple[tuple[int, ...], ...] = tuple(inputs)
         #: The arcs whose cost depends on a node (the reverse of `inputs`).
-        self.dp_users: tuple[tuple[int, ...], ...] = tuple(
-            n.users + ((self.upper_of_root[n.id],) if n.id in self.upper_of_root else ())
-            for n in g.nodes)
+        dp_users = list(self._users)
+        for root, upper in self.upper_of_root.items():
+            dp_users[root] += (upper,)
+        self.dp_users: tuple[tuple[int, ...], ...] = tuple(dp_users)
         self.lower_leaves_set = frozenset(leaf for inst in g.instances[1:]
                                           for leaf in inst.leaves)
-        self._parent = tuple(a.parent for a in g.arcs)
-        self._node_instance = tuple(n.instance for n in g.nodes)
-        self._arc_instance = tuple(a.instance for a in g.arcs)
-        self._lower = tuple(a.lower for a in g.arcs)
-        self._producers = tuple(n.producers for n in g.nodes)
-        self._users = tuple(n.users for n in g.nodes)
         self._upper = tuple(inst.upper_arc for inst in g.instances)
         self.reset()
 
