@@ -25,6 +25,9 @@ __all__ = ['Planner', 'Item', 'ItemKind', 'NODE', 'HYPERARC', 'OPEN', 'FEASIBLE'
            'INF', 'LOWER_LEAVES_MODES', 'PlanStep', 'Outcome', 'FAILED', 'AVAILABILITY']
 
 
+_new_outcome = tuple.__new__
+assert Outcome._fields[6:] == ("effects", "code"), "report() makes outcomes field by field"
+
 #: The actions of a failure report and of an availability change (in outcomes, events and
 #: the journal).
 FAILED = 'failed'
@@ -146,7 +149,9 @@ class Planner(PlannerView):
         reason = 'accepted'
         if not is_node and agent is not None and agent != self.arc_agent[found]:
             reason = f'accepted (done by {agent}, planned for {self.arc_agent[found]})'
-        return Outcome(True, kind, name, scope, reason, agent, effects)
+        # Outcome(True, kind, name, scope, reason, agent, effects), without the named
+        # tuple's Python-level __new__ (every report makes one).
+        return _new_outcome(Outcome, (True, kind, name, scope, reason, agent, effects, None))
 
     def report_failure(self, name: str, scope: Optional[str] = None,
                        agent: Optional[str] = None, reason: str = '') -> Outcome:

@@ -43,9 +43,21 @@ class _Items(dict):
 
     def __missing__(self, i: int) -> Item:
         record = self._records[i]
-        item = self[i] = Item(self._kind, i, self._instances[record.instance].scope,
-                              record.name)
+        # Item(kind, i, scope, name), through its slots: a run offers nearly every item
+        # once, and the frozen dataclass's __init__ (a guarded write per field) was 3 % of
+        # a Kitchen run.
+        item = _new_item(Item)
+        _set_kind(item, self._kind)
+        _set_id(item, i)
+        _set_scope(item, self._instances[record.instance].scope)
+        _set_name(item, record.name)
+        self[i] = item
         return item
+
+
+_new_item = object.__new__
+_set_kind, _set_id, _set_scope, _set_name = (Item.__dict__[f].__set__
+                                             for f in ('kind', 'id', 'scope', 'name'))
 
 
 class PlannerView:
