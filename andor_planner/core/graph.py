@@ -466,8 +466,9 @@ class _Loader:
             else:
                 # The file's graph moved to this instance's ids.
                 node_id, arc_id = own_nodes.__getitem__, own_arcs.__getitem__
-                producers = [tuple(map(arc_id, p)) for p in g.producers]
-                users = [tuple(map(arc_id, u)) for u in g.users]
+                # (Leaves have no producers, the root no users: () stays ().)
+                producers = [tuple(map(arc_id, p)) if p else p for p in g.producers]
+                users = [tuple(map(arc_id, u)) if u else u for u in g.users]
                 parents = list(map(node_id, g.parents))
                 children = [tuple(map(node_id, c)) for c in g.children]
             nodes += map(_new_node, own_nodes, repeat(inst_id), desc.node_names, desc.node_costs,
@@ -475,7 +476,7 @@ class _Loader:
             arcs += map(_new_arc, own_arcs, repeat(inst_id), desc.arc_names, parents, children,
                         desc.arc_costs, map(refining.get, own_arcs))
             leaves = tuple(compress(own_nodes, map(not_, producers)))
-            instances.append(GraphInstance(
+            instances.append(_new_instance(
                 inst_id, scope, desc.name, self.display(path), own_nodes[g.root], upper, depth,
                 range(first_node, first_node + len(own_nodes)),
                 range(first_arc, first_arc + len(own_arcs)), leaves))
@@ -627,6 +628,19 @@ def _new_arc(id: int, instance: int, name: str, parent: int, children: tuple[int
     set_cost(arc, cost)
     set_lower(arc, lower)
     return arc
+
+
+_set_instance = tuple(GraphInstance.__dict__[f].__set__
+                      for f in ('id', 'scope', 'name', 'file', 'root', 'upper_arc', 'depth',
+                                'nodes', 'arcs', 'leaves'))
+
+
+def _new_instance(*fields, _set=_set_instance, _new=object.__new__) -> GraphInstance:
+    """GraphInstance(*fields), made through its slots (as the records above)."""
+    inst = _new(GraphInstance)
+    for set_field, value in zip(_set, fields):
+        set_field(inst, value)
+    return inst
 
 
 @contextlib.contextmanager
