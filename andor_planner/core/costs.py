@@ -27,7 +27,8 @@ from __future__ import annotations
 import bisect
 from fractions import Fraction
 import heapq
-from operator import attrgetter
+from itertools import compress
+from operator import attrgetter, not_
 from typing import Callable, Iterable, Optional, TYPE_CHECKING
 
 from .chains import Chain, decompose
@@ -120,9 +121,9 @@ class CostModel:
         # Ranks and item numbers come from one list of ints (on a large graph most are
         # above the small ints Python shares: 28 bytes each, per list, otherwise).
         self._at_rank = order
-        self._rank = ints[:]
-        for r, item in enumerate(order):
-            self._rank[item] = ints[r]
+        self._rank = rank = ints[:]
+        for r, item in zip(ints, order):
+            rank[item] = r
         self.chains = decompose(n_nodes, g.root, self._producers, self._dp_users,
                                 self.inputs, self._parent, state.node_instances, order)
         total = len(order)
@@ -178,7 +179,7 @@ class CostModel:
         total = n_nodes + len(g.arcs)
         dp_users, parent = self._dp_users, self._parent
         indegree = [len(p) for p in self._producers] + [len(i) for i in self.inputs]
-        order = [ints[i] for i in range(total) if indegree[i] == 0]
+        order = list(compress(ints, map(not_, indegree)))
         for item in order:           # (a list iterator also sees what is appended)
             if item < n_nodes:
                 for a in dp_users[item]:

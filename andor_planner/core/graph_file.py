@@ -855,6 +855,11 @@ def _edges(node: str, producers: dict[str, list[ArcDecl]]) -> list:
 
 
 def _check_unreachable(desc: GraphDescription, indexed: IndexedGraph, warning) -> None:
+    # The graph is acyclic here, so the top-most of any unreachable nodes is a node no arc
+    # uses: when the root is the only node without users, every node is reached.
+    unused = indexed.users.count(())
+    if unused == 0 or (unused == 1 and not indexed.users[indexed.root]):
+        return
     producers, children = indexed.producers, indexed.children
     reached = [False] * len(desc.node_names)
     reached[indexed.root] = True
