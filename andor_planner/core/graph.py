@@ -194,6 +194,25 @@ class _Loader:
         real = os.path.join(real_folder, name)
         return os.path.realpath(real) if os.path.islink(real) else real
 
+    def _there_within_bounds(self, path: str) -> bool:
+        """within_bounds(path) and _there(path), from one look at the file where its name
+        is not a symbolic link (the common case)."""
+        if self.allow_outside or not _inside(path, self.top_dir):
+            return self.allow_outside and _there(path)
+        folder, name = os.path.split(path)
+        real_folder = self._real_folders.get(folder)
+        if real_folder is None:
+            real_folder = self._real_folders[folder] = os.path.realpath(folder)
+        real = os.path.join(real_folder, name)
+        try:
+            mode = os.lstat(real).st_mode
+        except (OSError, ValueError):
+            return False                # nothing there (or no such name)
+        if stat.S_ISLNK(mode):
+            return _inside(os.path.realpath(real), self._real_top_dir) and _there(path)
+        # Not a link, in a resolved folder: the file `path` names, so its mode is _there's.
+        return _inside(real, self._real_top_dir) and not stat.S_ISDIR(mode)
+
     def read_all(self) -> None:
         todo = [self.top_path]
         while todo:
@@ -227,7 +246,7 @@ class _Loader:
         tried = _candidates(lower, including_dir, self.top_dir)
         # Anything that is there and not a folder: a pipe or a device is then refused by
         # the reader, with the reason, rather than reported missing.
-        found = next((p for p in tried if self.within_bounds(p) and _there(p)), None)
+        found = next((p for p in tried if self._there_within_bounds(p)), None)
         if found is not None:
             self._found[key] = found
             return found
