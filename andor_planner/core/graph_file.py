@@ -257,6 +257,29 @@ def _count_value(text: str) -> Optional[int]:
     return None
 
 
+# The fast reader looks numbers up in plain dicts first (one C call, where the cached
+# functions above are two Python calls); the dicts hold what was read before, as many as
+# the caches above.
+_KNOWN_COSTS: dict[str, Cost] = {}
+_KNOWN_COUNTS: dict[str, int] = {}
+
+
+def _remembered_cost(text: str) -> Optional[Cost]:
+    """parse_cost(text), remembered in _KNOWN_COSTS when it reads."""
+    value = parse_cost(text)
+    if value is not None and len(_KNOWN_COSTS) < 4096:
+        _KNOWN_COSTS[text] = value
+    return value
+
+
+def _remembered_count(text: str) -> Optional[int]:
+    """parse_count(text), remembered in _KNOWN_COUNTS when it reads."""
+    value = parse_count(text)
+    if value is not None and len(_KNOWN_COUNTS) < 4096:
+        _KNOWN_COUNTS[text] = value
+    return value
+
+
 def _count_expected(text: str) -> str:
     if _INT.match(text) and len(text) > MAX_NUMBER_LENGTH:
         return f'expected a positive integer of at most {MAX_NUMBER_LENGTH} digits'
@@ -318,9 +341,12 @@ def _read_one_record_per_line(text: str, path: str) -> Optional[GraphDescription
     node_rows = list(islice(rows, node_count))
     if len(node_rows) < node_count or set(map(len, node_rows)) != {2}:
         return None
-    node_costs = list(map(parse_cost, map(itemgetter(1), node_rows)))
+    known_cost, known_count = _KNOWN_COSTS.get, _KNOWN_COUNTS.get
+    node_costs = list(map(known_cost, map(itemgetter(1), node_rows)))
     if None in node_costs:
-        return None
+        node_costs = list(map(_remembered_cost, map(itemgetter(1), node_rows)))
+        if None in node_costs:
+            return None
     node_names = list(map(itemgetter(0), node_rows))
     del node_rows
     # Parent and child words are replaced by their node's name: one string per name, not
@@ -335,8 +361,10 @@ def _read_one_record_per_line(text: str, path: str) -> Optional[GraphDescription
         if len(row) != 5:
             return None
         arc, count_text, parent, cost_text, lower = row
-        count = parse_count(count_text)
-        cost = parse_cost(cost_text)
+        count = known_count(count_text) or _remembered_count(count_text)
+        cost = known_cost(cost_text)
+        if cost is None:
+            cost = _remembered_cost(cost_text)
         if count is None or cost is None:
             return None
         if count == 1:          # most arcs (shorter for them)
