@@ -24,6 +24,8 @@ run is only each item's (alpha, beta).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import compress, count, repeat
+from operator import ge
 from typing import Optional, Sequence
 
 from .items import INF, Number
@@ -190,7 +192,7 @@ def decompose(n_nodes: int, root: int, producers: Sequence[tuple[int, ...]],
             nodes.append(up[nodes[-1]])
         if len(nodes) >= MIN_CHAIN:
             _keep_checked_pieces(out, nodes, n_nodes, privates, producers, inputs, blocks)
-    _split_inputs(out, n_nodes, inputs)
+    _split_inputs(out, n_nodes, inputs, dp_users)
     _note_outside_users(out, n_nodes, dp_users)
     return out
 
@@ -313,23 +315,28 @@ def _keep(out: ChainStructure, nodes: list[int],
         out.block_arcs[c] = tuple(blocks[p])
 
 
-def _split_inputs(out: ChainStructure, n_nodes: int,
-                  inputs: Sequence[tuple[int, ...]]) -> None:
+def _split_inputs(out: ChainStructure, n_nodes: int, inputs: Sequence[tuple[int, ...]],
+                  dp_users: Sequence[tuple[int, ...]]) -> None:
     """Per arc, the inputs other than the framed one: plain values or chain nodes."""
     relative_input = [False] * n_nodes
+    # The common case: an arc outside every block (fin -1) using no chain node above a
+    # chain's bottom has every input plain. Only the others are looked at.
+    special = set(compress(count(), map(ge, out.fin, repeat(0))))
     for chain in out.chains:
         for n in chain.nodes[1:]:
             relative_input[n] = True
+            special.update(dp_users[n])
     frame, fin = out.frame, out.fin
     none: tuple[int, ...] = ()
-    for a, ins in enumerate(inputs):
+    out.ext_plain[:] = inputs
+    out.ext_chain[:] = repeat(none, len(inputs))
+    for a in special:
+        ins = inputs[a]
         f = fin[a]
         for i in ins:
             if i == f or relative_input[i]:
                 break
-        else:                                  # the common case: every input plain
-            out.ext_plain.append(ins)
-            out.ext_chain.append(none)
+        else:                                  # every input plain after all
             continue
         plain, chained, framed = [], [], 0
         for i in ins:
@@ -343,8 +350,8 @@ def _split_inputs(out: ChainStructure, n_nodes: int,
                 plain.append(i)
         if f >= 0 and framed != 1:    # pragma: no cover - checked by _slopes
             raise AssertionError('an arc uses its framed input twice')
-        out.ext_plain.append(tuple(plain))
-        out.ext_chain.append(tuple(chained))
+        out.ext_plain[a] = tuple(plain)
+        out.ext_chain[a] = tuple(chained)
 
 
 def _note_outside_users(out: ChainStructure, n_nodes: int,

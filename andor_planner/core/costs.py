@@ -27,8 +27,8 @@ from __future__ import annotations
 import bisect
 from fractions import Fraction
 import heapq
-from itertools import compress
-from operator import attrgetter, not_
+from itertools import compress, count, repeat
+from operator import attrgetter, ge, not_
 from typing import Callable, Iterable, Optional, TYPE_CHECKING
 
 from .chains import Chain, decompose
@@ -365,11 +365,12 @@ class CostModel:
         absolute: list[Number] = [INF] * len(alpha)
         # Chain values come from `absolute` while the trees are not built yet.
         chain_value = absolute.__getitem__
+        node_rel, arc_rel = self._node_rel, self._arc_rel
         for item in self._at_rank:
             if item < n_nodes:
-                a, b = self._node_rel(item)
+                a, b = node_rel(item)
             else:
-                a, b = self._arc_rel(item - n_nodes, chain_value)
+                a, b = arc_rel(item - n_nodes, chain_value)
             alpha[item], beta[item] = a, b
             f = frame[item]
             if f < 0 or a == INF:
@@ -381,18 +382,25 @@ class CostModel:
             chain.build(alpha, beta)
             chain.mixed = []
         self.mixed_count[:] = [0] * n_nodes
-        for item, f in enumerate(frame):
-            if f >= 0 and alpha[item] != INF and beta[item] != INF:
-                self._mixed(f, 1)
-        self.x_inf[:] = [chains.chain_of[n] is not None and absolute[n] == INF
-                         for n in range(n_nodes)]
-        xs = {n: absolute[n] for n in range(n_nodes)}
-        self._was_open[:] = [st == OPEN for st in self._status]
+        # (C-level passes where most items have nothing to do: only framed items can be
+        # mixed, only chain nodes have x_inf.)
+        for item in compress(count(), map(ge, frame, repeat(0))):
+            if alpha[item] != INF and beta[item] != INF:
+                self._mixed(frame[item], 1)
+        x_inf = self.x_inf
+        x_inf[:] = [False] * n_nodes
+        for chain in chains.chains:
+            for n in chain.nodes:
+                x_inf[n] = absolute[n] == INF
+        xs = dict(zip(range(n_nodes), absolute))
+        self._was_open[:] = map(OPEN.__eq__, self._status)
+        regret, arc_regret = self.regret, self.arc_regret
+        node_regret, arc_regret_of = self._node_regret, self._arc_regret
         for item in reversed(self._at_rank):
             if item < n_nodes:
-                self.regret[item] = self._node_regret(item)
+                regret[item] = node_regret(item)
             else:
-                self.arc_regret[item - n_nodes] = self._arc_regret(item - n_nodes, xs)
+                arc_regret[item - n_nodes] = arc_regret_of(item - n_nodes, xs)
 
     def _node_regret(self, n: int) -> Number:
         # No test of below[n] == INF: then every arc using n has arc_below INF, so its
