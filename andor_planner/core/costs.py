@@ -428,8 +428,9 @@ class CostModel:
             else:
                 del chain.mixed[at]
 
-    def update(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]) -> None:
-        """Recompute only what changes of these nodes' and arcs' state can reach.
+    def update(self, dirty_nodes: set[int], dirty_arcs: set[int]) -> None:
+        """Recompute only what changes of these nodes' and arcs' state can reach (the
+        protocol's sets of changed items, `ProtocolState.take_changes`).
 
         A node's state (solved, feasible) enters the programme through its own below and,
         whether it is open, through the regrets of the arcs producing it; an arc's state
@@ -438,6 +439,21 @@ class CostModel:
         were opened or closed.
         """
         self.version += 1
+        if not dirty_arcs:
+            # The most common report (two in three on the Kitchen): a node that was not open
+            # and whose map is a solved node's already ((INF, 0): own cost 0) is solved.
+            # Both passes would find nothing to do: no map changes, and no node opens or
+            # closes.
+            status, alpha, beta, was_open = self._status, self.alpha, self.beta, \
+                self._was_open
+            for n in dirty_nodes:
+                if status[n] != SOLVED or alpha[n] != INF or beta[n] != 0 or was_open[n]:
+                    break
+            else:
+                for scratch in self._changes:
+                    scratch.clear()
+                self.last_update_size = len(dirty_nodes)
+                return
         changed, moved, inf_moved = self._update_below(dirty_nodes, dirty_arcs)
         self._update_regrets(changed, dirty_nodes, moved, inf_moved)
 
