@@ -281,7 +281,8 @@ class PlannerView:
                 offers[:] = [(items[i], None if regret[i] == INF else root + regret[i])
                              for i in offered]
         elif toggled or touched:
-            for i in toggled | touched:
+            # (Often one of the two is empty: no union made then.)
+            for i in (toggled | touched if toggled and touched else toggled or touched):
                 at = bisect.bisect_left(ids, i)
                 here = at < len(ids) and ids[at] == i
                 if on[i]:
