@@ -52,10 +52,7 @@ def node_value(own: Number, best_producer: Number) -> Number:
 
 def arc_value(base: Number, inputs: Iterable[Number]) -> Number:
     """Cost to run an arc: its own cost plus what its inputs still cost."""
-    total = base
-    for value in inputs:
-        total += value
-    return total
+    return sum(inputs, base)        # (added left to right, as a loop would)
 
 
 def cost_json(value) -> Optional[float]:
