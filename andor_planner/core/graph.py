@@ -126,14 +126,14 @@ def _least_cost(desc: GraphDescription, arc_cost: list[Optional[Cost]]) -> Optio
     g = desc.indexed
     own = desc.node_costs
     value: list = [None] * len(own)
+    base = [INF if cost is None else cost for cost in arc_cost]
+    producers, children, value_of = g.producers, g.children, value.__getitem__
     for node in g.bottom_up:
-        makers = g.producers[node]
+        makers = producers[node]
         if not makers:
             value[node] = own[node]
             continue
-        best_arc = min(arc_value(INF if arc_cost[arc] is None else arc_cost[arc],
-                                 [value[child] for child in g.children[arc]])
-                       for arc in makers)
+        best_arc = min(arc_value(base[arc], map(value_of, children[arc])) for arc in makers)
         value[node] = node_value(own[node], best_arc)
     best = value[g.root]
     return None if best == INF else best
