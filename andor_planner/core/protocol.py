@@ -490,7 +490,10 @@ class ProtocolState:
     # recursive call would have.
     @staticmethod
     def _run(step: Iterator) -> None:
-        stack = [step]
+        sub = next(step, None)
+        if sub is None:         # most reports: no sub-step, no stack
+            return
+        stack = [step, sub]
         while stack:
             sub = next(stack[-1], None)
             if sub is None:
