@@ -2,9 +2,14 @@
 value given explicitly overriding it and None deferring to it."""
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from andor_planner.core.agents import agent_config, AgentConfig, AgentsFileError
+from andor_planner.core.graph import load_graph
+
+GRAPHS = os.path.join(os.path.dirname(__file__), '..', '..', 'graphs')
 
 
 @pytest.fixture
@@ -46,3 +51,19 @@ def test_a_missing_file_says_so(tmp_path):
     with pytest.raises(AgentsFileError) as raised:
         agent_config(str(tmp_path / 'nowhere.yaml'))
     assert 'cannot read the file: No such file or directory' in str(raised.value)
+
+
+@pytest.mark.parametrize('config', [
+    AgentConfig(),
+    AgentConfig(human=None),
+    AgentConfig(human_suffix=''),
+    AgentConfig(human='operator', human_suffix='_op', default='left_arm'),
+    AgentConfig(default='left_arm', extra_agents=('right_arm',),
+                assign={'h1': 'right_arm', 'ConnectLegPlate:h4_human': 'right_arm',
+                        'TableAssembly:h2:ConnectLegPlate:h5_human': 'right_arm'}),
+])
+def test_agents_of_every_arc_at_once_are_each_arcs_agent(config):
+    """What a planner is built with is `agent_of` every arc, whichever rule decides."""
+    graph = load_graph(os.path.join(GRAPHS, 'TableAssembly.txt'))
+    assert config.agents_of_arcs(graph) == tuple(config.agent_of(graph, a.id)
+                                                 for a in graph.arcs)
