@@ -78,7 +78,7 @@ class Planner(PlannerView):
             self._names = NameResolver(graph)
             self.history: list[_Accepted] = []
             self._revision = first_revision - 1
-            self.reset()
+            self._start_run()        # (the protocol state starts reset: not twice)
 
     def start_at_revision(self, revision: int) -> None:
         """Number the initial state `revision`: a planner built ahead of a graph switch
@@ -91,6 +91,10 @@ class Planner(PlannerView):
     def reset(self) -> None:
         """Back to the initial state: leaves of the top graph feasible, nothing solved."""
         self._state.reset()
+        self._start_run()
+
+    def _start_run(self) -> None:
+        """Everything but the protocol state back to the start of a run (the state is)."""
         self._costs.recompute_all()
         self._forget_offers()
         self.history = []
