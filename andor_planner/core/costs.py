@@ -27,6 +27,8 @@ from __future__ import annotations
 import bisect
 from fractions import Fraction
 import heapq
+from itertools import compress, count, repeat
+from operator import attrgetter, ge, not_
 from typing import Callable, Iterable, Optional, TYPE_CHECKING
 
 from .chains import Chain, decompose
@@ -50,10 +52,7 @@ def node_value(own: Number, best_producer: Number) -> Number:
 
 def arc_value(base: Number, inputs: Iterable[Number]) -> Number:
     """Cost to run an arc: its own cost plus what its inputs still cost."""
-    total = base
-    for value in inputs:
-        total += value
-    return total
+    return sum(inputs, base)        # (added left to right, as a loop would)
 
 
 def cost_json(value) -> Optional[float]:
@@ -95,31 +94,35 @@ class CostModel:
         self._root = g.root
         # Leaves of a lower instance stand for the upper arc's children; under 'auto' they
         # are solved for free on activation, so they cost nothing.
-        free = state.lower_leaves_set if lower_leaves == LowerLeaves.AUTO else frozenset()
-        self.node_own: tuple[Cost, ...] = tuple(0 if n.id in free else n.cost
-                                                for n in g.nodes)
-        self.arc_own: tuple[Cost, ...] = tuple(0 if a.lower is not None else a.cost
-                                               for a in g.arcs)
+        node_own = list(map(attrgetter('cost'), g.nodes))
+        if lower_leaves == LowerLeaves.AUTO:
+            for n in state.lower_leaves_set:
+                node_own[n] = 0
+        self.node_own: tuple[Cost, ...] = tuple(node_own)
+        arc_own = list(map(attrgetter('cost'), g.arcs))
+        for inst in g.instances[1:]:        # a refined arc's cost is its lower graph's
+            arc_own[inst.upper_arc] = 0
+        self.arc_own: tuple[Cost, ...] = tuple(arc_own)
+        # The records' fields by id, as the protocol keeps them.
         self.inputs = state.inputs
         self._dp_users = state.dp_users
-        self._parent = tuple(a.parent for a in g.arcs)
-        self._producers = tuple(n.producers for n in g.nodes)
+        self._parent = state.arc_parents
+        self._producers = state.node_producers
         # The protocol refills these in place (never replaces them).
         self._status = state.status
         self._can_run = state.can_run
-        self._users = tuple(n.users for n in g.nodes)
+        self._users = state.node_users
         ints = list(range(n_nodes + len(g.arcs)))
         order = self._topological_order(g, ints)
         # The propagation heaps hold bare ranks (int comparisons are cheaper than tuples).
         # Ranks and item numbers come from one list of ints (on a large graph most are
         # above the small ints Python shares: 28 bytes each, per list, otherwise).
         self._at_rank = order
-        self._rank = ints[:]
-        for r, item in enumerate(order):
-            self._rank[item] = ints[r]
+        self._rank = rank = ints[:]
+        for r, item in zip(ints, order):
+            rank[item] = r
         self.chains = decompose(n_nodes, g.root, self._producers, self._dp_users,
-                                self.inputs, self._parent,
-                                tuple(n.instance for n in g.nodes), order)
+                                self.inputs, self._parent, state.node_instances, order)
         total = len(order)
         self.alpha: list[Number] = [INF] * total
         self.beta: list[Number] = [INF] * total
@@ -173,7 +176,7 @@ class CostModel:
         total = n_nodes + len(g.arcs)
         dp_users, parent = self._dp_users, self._parent
         indegree = [len(p) for p in self._producers] + [len(i) for i in self.inputs]
-        order = [ints[i] for i in range(total) if indegree[i] == 0]
+        order = list(compress(ints, map(not_, indegree)))
         for item in order:           # (a list iterator also sees what is appended)
             if item < n_nodes:
                 for a in dp_users[item]:
@@ -359,11 +362,12 @@ class CostModel:
         absolute: list[Number] = [INF] * len(alpha)
         # Chain values come from `absolute` while the trees are not built yet.
         chain_value = absolute.__getitem__
+        node_rel, arc_rel = self._node_rel, self._arc_rel
         for item in self._at_rank:
             if item < n_nodes:
-                a, b = self._node_rel(item)
+                a, b = node_rel(item)
             else:
-                a, b = self._arc_rel(item - n_nodes, chain_value)
+                a, b = arc_rel(item - n_nodes, chain_value)
             alpha[item], beta[item] = a, b
             f = frame[item]
             if f < 0 or a == INF:
@@ -375,18 +379,25 @@ class CostModel:
             chain.build(alpha, beta)
             chain.mixed = []
         self.mixed_count[:] = [0] * n_nodes
-        for item, f in enumerate(frame):
-            if f >= 0 and alpha[item] != INF and beta[item] != INF:
-                self._mixed(f, 1)
-        self.x_inf[:] = [chains.chain_of[n] is not None and absolute[n] == INF
-                         for n in range(n_nodes)]
-        xs = {n: absolute[n] for n in range(n_nodes)}
-        self._was_open[:] = [st == OPEN for st in self._status]
+        # (C-level passes where most items have nothing to do: only framed items can be
+        # mixed, only chain nodes have x_inf.)
+        for item in compress(count(), map(ge, frame, repeat(0))):
+            if alpha[item] != INF and beta[item] != INF:
+                self._mixed(frame[item], 1)
+        x_inf = self.x_inf
+        x_inf[:] = [False] * n_nodes
+        for chain in chains.chains:
+            for n in chain.nodes:
+                x_inf[n] = absolute[n] == INF
+        xs = dict(zip(range(n_nodes), absolute))
+        self._was_open[:] = map(OPEN.__eq__, self._status)
+        regret, arc_regret = self.regret, self.arc_regret
+        node_regret, arc_regret_of = self._node_regret, self._arc_regret
         for item in reversed(self._at_rank):
             if item < n_nodes:
-                self.regret[item] = self._node_regret(item)
+                regret[item] = node_regret(item)
             else:
-                self.arc_regret[item - n_nodes] = self._arc_regret(item - n_nodes, xs)
+                arc_regret[item - n_nodes] = arc_regret_of(item - n_nodes, xs)
 
     def _node_regret(self, n: int) -> Number:
         # No test of below[n] == INF: then every arc using n has arc_below INF, so its
@@ -414,8 +425,9 @@ class CostModel:
             else:
                 del chain.mixed[at]
 
-    def update(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]) -> None:
-        """Recompute only what changes of these nodes' and arcs' state can reach.
+    def update(self, dirty_nodes: set[int], dirty_arcs: set[int]) -> None:
+        """Recompute only what changes of these nodes' and arcs' state can reach (the
+        protocol's sets of changed items, `ProtocolState.take_changes`).
 
         A node's state (solved, feasible) enters the programme through its own below and,
         whether it is open, through the regrets of the arcs producing it; an arc's state
@@ -424,6 +436,21 @@ class CostModel:
         were opened or closed.
         """
         self.version += 1
+        if not dirty_arcs:
+            # The most common report (two in three on the Kitchen): a node that was not open
+            # and whose map is a solved node's already ((INF, 0): own cost 0) is solved.
+            # Both passes would find nothing to do: no map changes, and no node opens or
+            # closes.
+            status, alpha, beta, was_open = self._status, self.alpha, self.beta, \
+                self._was_open
+            for n in dirty_nodes:
+                if status[n] != SOLVED or alpha[n] != INF or beta[n] != 0 or was_open[n]:
+                    break
+            else:
+                for scratch in self._changes:
+                    scratch.clear()
+                self.last_update_size = len(dirty_nodes)
+                return
         changed, moved, inf_moved = self._update_below(dirty_nodes, dirty_arcs)
         self._update_regrets(changed, dirty_nodes, moved, inf_moved)
 

@@ -126,14 +126,14 @@ def _least_cost(desc: GraphDescription, arc_cost: list[Optional[Cost]]) -> Optio
     g = desc.indexed
     own = desc.node_costs
     value: list = [None] * len(own)
+    base = [INF if cost is None else cost for cost in arc_cost]
+    producers, children, value_of = g.producers, g.children, value.__getitem__
     for node in g.bottom_up:
-        makers = g.producers[node]
+        makers = producers[node]
         if not makers:
             value[node] = own[node]
             continue
-        best_arc = min(arc_value(INF if arc_cost[arc] is None else arc_cost[arc],
-                                 [value[child] for child in g.children[arc]])
-                       for arc in makers)
+        best_arc = min(arc_value(base[arc], map(value_of, children[arc])) for arc in makers)
         value[node] = node_value(own[node], best_arc)
     best = value[g.root]
     return None if best == INF else best
@@ -194,6 +194,25 @@ class _Loader:
         real = os.path.join(real_folder, name)
         return os.path.realpath(real) if os.path.islink(real) else real
 
+    def _there_within_bounds(self, path: str) -> bool:
+        """within_bounds(path) and _there(path), from one look at the file where its name
+        is not a symbolic link (the common case)."""
+        if self.allow_outside or not _inside(path, self.top_dir):
+            return self.allow_outside and _there(path)
+        folder, name = os.path.split(path)
+        real_folder = self._real_folders.get(folder)
+        if real_folder is None:
+            real_folder = self._real_folders[folder] = os.path.realpath(folder)
+        real = os.path.join(real_folder, name)
+        try:
+            mode = os.lstat(real).st_mode
+        except (OSError, ValueError):
+            return False                # nothing there (or no such name)
+        if stat.S_ISLNK(mode):
+            return _inside(os.path.realpath(real), self._real_top_dir) and _there(path)
+        # Not a link, in a resolved folder: the file `path` names, so its mode is _there's.
+        return _inside(real, self._real_top_dir) and not stat.S_ISDIR(mode)
+
     def read_all(self) -> None:
         todo = [self.top_path]
         while todo:
@@ -227,7 +246,7 @@ class _Loader:
         tried = _candidates(lower, including_dir, self.top_dir)
         # Anything that is there and not a folder: a pipe or a device is then refused by
         # the reader, with the reason, rather than reported missing.
-        found = next((p for p in tried if self.within_bounds(p) and _there(p)), None)
+        found = next((p for p in tried if self._there_within_bounds(p)), None)
         if found is not None:
             self._found[key] = found
             return found
@@ -466,8 +485,9 @@ class _Loader:
             else:
                 # The file's graph moved to this instance's ids.
                 node_id, arc_id = own_nodes.__getitem__, own_arcs.__getitem__
-                producers = [tuple(map(arc_id, p)) for p in g.producers]
-                users = [tuple(map(arc_id, u)) for u in g.users]
+                # (Leaves have no producers, the root no users: () stays ().)
+                producers = [tuple(map(arc_id, p)) if p else p for p in g.producers]
+                users = [tuple(map(arc_id, u)) if u else u for u in g.users]
                 parents = list(map(node_id, g.parents))
                 children = [tuple(map(node_id, c)) for c in g.children]
             nodes += map(_new_node, own_nodes, repeat(inst_id), desc.node_names, desc.node_costs,
@@ -475,7 +495,7 @@ class _Loader:
             arcs += map(_new_arc, own_arcs, repeat(inst_id), desc.arc_names, parents, children,
                         desc.arc_costs, map(refining.get, own_arcs))
             leaves = tuple(compress(own_nodes, map(not_, producers)))
-            instances.append(GraphInstance(
+            instances.append(_new_instance(
                 inst_id, scope, desc.name, self.display(path), own_nodes[g.root], upper, depth,
                 range(first_node, first_node + len(own_nodes)),
                 range(first_arc, first_arc + len(own_arcs)), leaves))
@@ -627,6 +647,19 @@ def _new_arc(id: int, instance: int, name: str, parent: int, children: tuple[int
     set_cost(arc, cost)
     set_lower(arc, lower)
     return arc
+
+
+_set_instance = tuple(GraphInstance.__dict__[f].__set__
+                      for f in ('id', 'scope', 'name', 'file', 'root', 'upper_arc', 'depth',
+                                'nodes', 'arcs', 'leaves'))
+
+
+def _new_instance(*fields, _set=_set_instance, _new=object.__new__) -> GraphInstance:
+    """GraphInstance(*fields), made through its slots (as the records above)."""
+    inst = _new(GraphInstance)
+    for set_field, value in zip(_set, fields):
+        set_field(inst, value)
+    return inst
 
 
 @contextlib.contextmanager

@@ -25,6 +25,9 @@ __all__ = ['Planner', 'Item', 'ItemKind', 'NODE', 'HYPERARC', 'OPEN', 'FEASIBLE'
            'INF', 'LOWER_LEAVES_MODES', 'PlanStep', 'Outcome', 'FAILED', 'AVAILABILITY']
 
 
+_new_outcome = tuple.__new__
+assert Outcome._fields[6:] == ("effects", "code"), "report() makes outcomes field by field"
+
 #: The actions of a failure report and of an availability change (in outcomes, events and
 #: the journal).
 FAILED = 'failed'
@@ -63,7 +66,7 @@ class Planner(PlannerView):
                              f'not {lower_leaves!r}')
         agents = agents or AgentConfig()
         with collector_paused():     # like loading: many long-lived objects, no cycles
-            arc_agent = tuple(agents.agent_of(graph, a.id) for a in graph.arcs)
+            arc_agent = agents.agents_of_arcs(graph)
             state = ProtocolState(graph, arc_agent, auto_solve_parents=auto_solve_parents,
                                   lower_leaves=lower_leaves,
                                   failures_to_block=failures_to_block,
@@ -75,7 +78,7 @@ class Planner(PlannerView):
             self._names = NameResolver(graph)
             self.history: list[_Accepted] = []
             self._revision = first_revision - 1
-            self.reset()
+            self._start_run()        # (the protocol state starts reset: not twice)
 
     def start_at_revision(self, revision: int) -> None:
         """Number the initial state `revision`: a planner built ahead of a graph switch
@@ -88,6 +91,10 @@ class Planner(PlannerView):
     def reset(self) -> None:
         """Back to the initial state: leaves of the top graph feasible, nothing solved."""
         self._state.reset()
+        self._start_run()
+
+    def _start_run(self) -> None:
+        """Everything but the protocol state back to the start of a run (the state is)."""
         self._costs.recompute_all()
         self._forget_offers()
         self.history = []
@@ -146,7 +153,9 @@ class Planner(PlannerView):
         reason = 'accepted'
         if not is_node and agent is not None and agent != self.arc_agent[found]:
             reason = f'accepted (done by {agent}, planned for {self.arc_agent[found]})'
-        return Outcome(True, kind, name, scope, reason, agent, effects)
+        # Outcome(True, kind, name, scope, reason, agent, effects), without the named
+        # tuple's Python-level __new__ (every report makes one).
+        return _new_outcome(Outcome, (True, kind, name, scope, reason, agent, effects, None))
 
     def report_failure(self, name: str, scope: Optional[str] = None,
                        agent: Optional[str] = None, reason: str = '') -> Outcome:
