@@ -19,7 +19,7 @@ from typing import Iterator, Optional
 
 from .costs import arc_value, format_cost, node_value
 from .graph_file import ARC_COST, ARC_LOWER, Cost, GraphDescription, read_graph_file
-from .items import INF
+from .items import INF, slot_setters
 from .problems import ERROR, GraphLoadError, Problem, quoted, WARNING
 from .reports import MAX_SCOPE_LENGTH
 
@@ -610,13 +610,10 @@ class IdsByName(Mapping):
         return self._count
 
 
-# Loading makes a record per node and arc (120 000 for a 10 000-leg hierarchical table).
-# The __init__ of a frozen dataclass sets each field through object.__setattr__; setting
-# the slots through their descriptors makes the same record in half the time.
-_set_node = tuple(Node.__dict__[f].__set__
-                  for f in ('id', 'instance', 'name', 'cost', 'producers', 'users'))
-_set_arc = tuple(HyperArc.__dict__[f].__set__
-                 for f in ('id', 'instance', 'name', 'parent', 'children', 'cost', 'lower'))
+# Loading makes a record per node and arc (120 000 for a 10 000-leg hierarchical table),
+# through their slots' setters (items.slot_setters says why).
+_set_node = slot_setters(Node)
+_set_arc = slot_setters(HyperArc)
 
 
 def _new_node(id: int, instance: int, name: str, cost: Cost, producers: tuple[int, ...],
@@ -649,9 +646,7 @@ def _new_arc(id: int, instance: int, name: str, parent: int, children: tuple[int
     return arc
 
 
-_set_instance = tuple(GraphInstance.__dict__[f].__set__
-                      for f in ('id', 'scope', 'name', 'file', 'root', 'upper_arc', 'depth',
-                                'nodes', 'arcs', 'leaves'))
+_set_instance = slot_setters(GraphInstance)
 
 
 def _new_instance(*fields, _set=_set_instance, _new=object.__new__) -> GraphInstance:

@@ -25,7 +25,7 @@ from functools import lru_cache
 from itertools import accumulate, chain, islice, repeat
 from operator import add, itemgetter
 import re
-from typing import Callable, Iterator, NamedTuple, Optional, Union
+from typing import Callable, Iterator, NamedTuple, Optional, TypeVar, Union
 
 from .file_access import FileRefused, read_regular_file
 from .problems import ERROR, Problem, quoted, WARNING
@@ -260,24 +260,24 @@ def _count_value(text: str) -> Optional[int]:
 # The fast reader looks numbers up in plain dicts first (one C call, where the cached
 # functions above are two Python calls); the dicts hold what was read before, as many as
 # the caches above.
+_T = TypeVar('_T')
 _KNOWN_COSTS: dict[str, Cost] = {}
 _KNOWN_COUNTS: dict[str, int] = {}
 
 
-def _remembered_cost(text: str) -> Optional[Cost]:
-    """parse_cost(text), remembered in _KNOWN_COSTS when it reads."""
-    value = parse_cost(text)
-    if value is not None and len(_KNOWN_COSTS) < 4096:
-        _KNOWN_COSTS[text] = value
-    return value
+def _remembering(parse: Callable[[str], Optional[_T]],
+                 known: dict[str, _T]) -> Callable[[str], Optional[_T]]:
+    """`parse`, remembering in `known` what reads (up to 4096 texts)."""
+    def remembered(text: str) -> Optional[_T]:
+        value = parse(text)
+        if value is not None and len(known) < 4096:
+            known[text] = value
+        return value
+    return remembered
 
 
-def _remembered_count(text: str) -> Optional[int]:
-    """parse_count(text), remembered in _KNOWN_COUNTS when it reads."""
-    value = parse_count(text)
-    if value is not None and len(_KNOWN_COUNTS) < 4096:
-        _KNOWN_COUNTS[text] = value
-    return value
+_remembered_cost = _remembering(parse_cost, _KNOWN_COSTS)
+_remembered_count = _remembering(parse_count, _KNOWN_COUNTS)
 
 
 def _count_expected(text: str) -> str:

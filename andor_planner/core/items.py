@@ -1,7 +1,7 @@
 """What the planner talks about: item kinds, node states, and items as clients see them."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import enum
 from typing import NamedTuple, Optional, Union
 
@@ -10,6 +10,14 @@ from .graph_file import Cost
 #: A cost: exact (int or Fraction), or infinity where no remaining solution exists.
 Number = Union[Cost, float]
 INF = float('inf')
+
+
+def slot_setters(record_class: type) -> tuple:
+    """The setters of a slotted dataclass's fields, in its constructor's order. Paths that
+    make many records (loading, the items a run offers) make them with object.__new__ and
+    one setter call per field: a frozen dataclass's __init__ sets each field through a
+    guarded object.__setattr__, twice the time for the same record."""
+    return tuple(record_class.__dict__[f.name].__set__ for f in fields(record_class))
 
 
 class ItemKind(enum.StrEnum):

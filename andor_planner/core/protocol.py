@@ -51,18 +51,16 @@ class ProtocolState:
         self.failures_to_block = failures_to_block
         self.arc_agent = arc_agent
         # The records' fields by id, each one C-level pass over the records (a generator
-        # per field costs twice as much, a good share of building a planner).
+        # per field costs twice as much, a good share of building a planner); the cost
+        # model reads the public ones too.
         nodes, arcs = g.nodes, g.arcs
         self._lower = tuple(map(attrgetter('lower'), arcs))
         self.refined = tuple(map(is_not, self._lower, repeat(None)))
-        self._parent = tuple(map(attrgetter('parent'), arcs))
-        self._node_instance = tuple(map(attrgetter('instance'), nodes))
+        self.arc_parents = tuple(map(attrgetter('parent'), arcs))
+        self.node_instances = tuple(map(attrgetter('instance'), nodes))
         self._arc_instance = tuple(map(attrgetter('instance'), arcs))
-        self._producers = tuple(map(attrgetter('producers'), nodes))
-        self._users = tuple(map(attrgetter('users'), nodes))
-        #: The same tuples for the cost model, which reads them too (made once).
-        self.arc_parents, self.node_producers, self.node_users, self.node_instances = (
-            self._parent, self._producers, self._users, self._node_instance)
+        self.node_producers = tuple(map(attrgetter('producers'), nodes))
+        self.node_users = tuple(map(attrgetter('users'), nodes))
         # A refined arc is done by whoever does its lower graph's arcs, not by its agent.
         self._arcs_of_agent: dict[str, list[int]] = {}
         for arc, agent in zip(arcs, arc_agent):
@@ -79,7 +77,7 @@ class ProtocolState:
             self.upper_of_root[inst.root] = inst.upper_arc
         self.inputs: tuple[tuple[int, ...], ...] = tuple(inputs)
         #: The arcs whose cost depends on a node (the reverse of `inputs`).
-        dp_users = list(self._users)
+        dp_users = list(self.node_users)
         for root, upper in self.upper_of_root.items():
             dp_users[root] += (upper,)
         self.dp_users: tuple[tuple[int, ...], ...] = tuple(dp_users)
@@ -163,7 +161,7 @@ class ProtocolState:
                 self._arc_instance[upper]]
         #: The offered nodes and arcs, in file order, and membership by id.
         self.offered_nodes: list[int] = refill('offered_nodes', sorted(
-            n for n in self.feasible_nodes if self.active[self._node_instance[n]]))
+            n for n in self.feasible_nodes if self.active[self.node_instances[n]]))
         self.offered_arcs: list[int] = refill('offered_arcs', sorted(
             a for a in self.enabled_arcs if self._offered_now(a)))
         #: Per node and per arc: offered now (what the lists above hold).
@@ -179,7 +177,7 @@ class ProtocolState:
         self.toggled_arcs: set[int] = refill('toggled_arcs', set())
 
     def _offered_now(self, a: int) -> bool:
-        return (a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
+        return (a in self.enabled_arcs and self.status[self.arc_parents[a]] == OPEN
                 and not self.refined[a] and self.failures[a] < self.failures_to_block
                 and self.active[self._arc_instance[a]])
 
@@ -191,7 +189,7 @@ class ProtocolState:
         dirty_nodes, dirty_arcs = self.dirty_nodes, self.dirty_arcs
         if not dirty_nodes and not dirty_arcs and not self.enabled_changed:
             return
-        producers, lower, active = self._producers, self._lower, self.active
+        producers, lower, active = self.node_producers, self._lower, self.active
         arcs = dirty_arcs | self.enabled_changed
         self.enabled_changed.clear()
         for n in dirty_nodes:
@@ -224,14 +222,14 @@ class ProtocolState:
                 for a in instance.arcs:
                     if lower[a] is not None:
                         heapq.heappush(todo, lower[a])
-        status, node_on, of = self.status, self.node_on, self._node_instance
+        status, node_on, of = self.status, self.node_on, self.node_instances
         for n in nodes:
             on = status[n] == FEASIBLE and active[of[n]]
             if on != node_on[n]:
                 node_on[n] = on
                 _toggle(self.offered_nodes, n, on)
                 self.toggled_nodes.add(n)
-        arc_on, enabled, parent, refined = (self.arc_on, self.enabled_arcs, self._parent,
+        arc_on, enabled, parent, refined = (self.arc_on, self.enabled_arcs, self.arc_parents,
                                             self.refined)
         failures, limit, arc_instance = self.failures, self.failures_to_block, \
             self._arc_instance
@@ -293,7 +291,7 @@ class ProtocolState:
         return active
 
     def arc_enabled(self, a: int) -> bool:
-        return a in self.enabled_arcs and self.status[self._parent[a]] == OPEN
+        return a in self.enabled_arcs and self.status[self.arc_parents[a]] == OPEN
 
     def node_offered(self, n: int) -> bool:
         return self.node_on[n]
@@ -514,7 +512,7 @@ class ProtocolState:
             feasible.discard(n)
         self.dirty_nodes.add(n)
         pending = self.pending
-        for a in self._users[n]:
+        for a in self.node_users[n]:
             left = pending[a] - 1           # (a _put that always changes, inline)
             log.extend((_PENDING, a, left + 1))
             pending[a] = left
@@ -558,7 +556,7 @@ class ProtocolState:
         self._set_add(_ENABLED_SET, a)
         self.enabled_changed.add(a)      # its offer may change, its cost does not
         lower = self._lower[a]
-        if lower is not None and self.status[self._parent[a]] == OPEN and \
+        if lower is not None and self.status[self.arc_parents[a]] == OPEN and \
                 self._active_now(self._arc_instance[a]):
             return self._activate_steps(lower)
         return None

@@ -14,7 +14,7 @@ from .allocation import assign
 from .costs import CostModel
 from .explain import why_unreachable
 from .graph import TaskGraph
-from .items import HYPERARC, INF, Item, NODE, Number, PlanStep, Status
+from .items import HYPERARC, INF, Item, NODE, Number, PlanStep, slot_setters, Status
 from .plan import least_cost_plan
 from .protocol import ProtocolState
 
@@ -43,9 +43,8 @@ class _Items(dict):
 
     def __missing__(self, i: int) -> Item:
         record = self._records[i]
-        # Item(kind, i, scope, name), through its slots: a run offers nearly every item
-        # once, and the frozen dataclass's __init__ (a guarded write per field) was 3 % of
-        # a Kitchen run.
+        # Item(kind, i, scope, name), through its slots (items.slot_setters): a run offers
+        # nearly every item once, and the dataclass's __init__ was 3 % of a Kitchen run.
         item = _new_item(Item)
         _set_kind(item, self._kind)
         _set_id(item, i)
@@ -56,8 +55,7 @@ class _Items(dict):
 
 
 _new_item = object.__new__
-_set_kind, _set_id, _set_scope, _set_name = (Item.__dict__[f].__set__
-                                             for f in ('kind', 'id', 'scope', 'name'))
+_set_kind, _set_id, _set_scope, _set_name = slot_setters(Item)
 
 
 class PlannerView:
