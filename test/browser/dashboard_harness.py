@@ -19,15 +19,13 @@ import urllib.error
 import urllib.request
 
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.node import Node
 from std_msgs.msg import String
 
 # The subprocess helpers of the ROS tests (environment, entry points, domains).
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 'ros'))
-from ros_harness import (answers_to, entry_point, ros_environment, Spinner,  # noqa: E402
+from ros_harness import (answers_to, entry_point, LocalhostRos, ros_environment,  # noqa: E402
                          subprocess_domain, unique_namespace, wait_on)
 
 from andor_planner.ros.interface import (ASSIGNMENTS, EVENTS, EVENTS_QOS,  # noqa: E402
@@ -157,8 +155,7 @@ class Cell:
         self.processes: list[tuple[subprocess.Popen, object]] = []
         self._logs: dict[int, str] = {}
         self.watcher: Optional[Watcher] = None
-        self._context: Optional[Context] = None
-        self._spinner: Optional[Spinner] = None
+        self._ros: Optional[LocalhostRos] = None
         self.url = ''
 
     def start_process(self, name: str, command: list[str]) -> subprocess.Popen:
@@ -203,19 +200,8 @@ class Cell:
 
     def watch(self) -> Watcher:
         """The watcher node, in a context of its own on this cell's domain."""
-        saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        try:
-            self._context = Context()
-            rclpy.init(context=self._context, domain_id=self.domain)
-            self.watcher = Watcher(self.planner_name, context=self._context)
-        finally:
-            if saved is None:
-                os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE')
-            else:
-                os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
-        self._spinner = Spinner(self._context)
-        self._spinner.add(self.watcher)
+        self._ros = LocalhostRos(self.domain)
+        self.watcher = self._ros.add(Watcher(self.planner_name, context=self._ros.context))
         self.watcher.wait_connected()
         return self.watcher
 
@@ -234,10 +220,8 @@ class Cell:
         return wait_until(seen, f'the dashboard to show revision {revision}')
 
     def close(self) -> None:
-        if self._spinner is not None:
-            self._spinner.stop()
-            self.watcher.destroy_node()
-            rclpy.try_shutdown(context=self._context)
+        if self._ros is not None:
+            self._ros.close()
         for process, log in self.processes:
             if process.poll() is None:
                 process.terminate()

@@ -409,7 +409,7 @@ class LocalhostRos:
 
     def __init__(self, domain: int):
         self.domain = domain
-        saved = os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+        saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
         # Read when the context and its participant (with its first node) are made;
         # conftest.py set OFF for the in-process tests.
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -419,7 +419,10 @@ class LocalhostRos:
             self._holder = Node('participant_holder', context=self.context,
                                 enable_rosout=False, start_parameter_services=False)
         finally:
-            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
+            if saved is None:
+                del os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+            else:
+                os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
         self.spinner = Spinner(self.context)
         self._nodes: list[Node] = []
         self._names = itertools.count()
