@@ -123,25 +123,41 @@ def child_alias_bomb(path: str) -> dict:
     return {'seconds': time.perf_counter() - start, 'outcome': outcome}
 
 
+#: With --json, one JSON object per line and case instead of the text lines.
+JSON_OUTPUT = False
+
+
+def emit(case: str, label: str, text: str, **fields: object) -> None:
+    """Print one result: a line for people, or with --json one object per line."""
+    if JSON_OUTPUT:
+        print(json.dumps({'case': case, 'label': label.strip(), **fields}), flush=True)
+    else:
+        print(f'{label}: {text}', flush=True)
+
+
 def run_child(label: str, *args: str, timeout: float = 600) -> None:
+    case = args[0]
     start = time.perf_counter()
     try:
         out = subprocess.run([sys.executable, __file__, '--child', *args], capture_output=True,
                              text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        print(f'{label}: did not finish in {timeout:.0f} s', flush=True)
+        emit(case, label, f'did not finish in {timeout:.0f} s', outcome='timeout',
+             timeout_s=timeout)
         return
     wall = time.perf_counter() - start
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     if out.returncode:
         tail = out.stderr.strip().splitlines()[-1:]
-        print(f'{label}: FAILED after {wall:.1f} s: {tail}', flush=True)
+        emit(case, label, f'FAILED after {wall:.1f} s: {tail}', outcome='failed',
+             wall_s=wall, error=tail)
         return
     result = json.loads(out.stdout)
     # ru_maxrss of the children is the largest of any child so far: each case runs after
     # smaller ones, or is reported on its own.
-    print(f'{label}: {json.dumps(result)}, peak RSS {usage.ru_maxrss / 1024:.0f} MiB',
-          flush=True)
+    peak = usage.ru_maxrss / 1024
+    emit(case, label, f'{json.dumps(result)}, peak RSS {peak:.0f} MiB', **result,
+         peak_rss_mib=round(peak, 1))
 
 
 def main() -> None:
@@ -157,8 +173,12 @@ def main() -> None:
     parser.add_argument('--entries', type=int, default=100_000)
     parser.add_argument('--legs', type=int, default=100, help='flat table of the journal')
     parser.add_argument('--only', choices=('bomb', 'chain', 'replay'))
+    parser.add_argument('--json', action='store_true', help='one JSON object per line')
     args = parser.parse_args()
-    print(f'python {sys.version.split()[0]}, {os.cpu_count()} cpus, {os.uname().machine}')
+    global JSON_OUTPUT
+    JSON_OUTPUT = args.json
+    if not args.json:
+        print(f'python {sys.version.split()[0]}, {os.cpu_count()} cpus, {os.uname().machine}')
     with tempfile.TemporaryDirectory() as tmp:
         if args.only in (None, 'bomb'):
             bomb = os.path.join(tmp, 'agents.yaml')
@@ -173,10 +193,13 @@ def main() -> None:
                 top, journal = write_journal(folder, args.entries, legs, reset_every)
                 label = (f'journal of {args.entries} entries, flat table of {legs} legs'
                          + (f', a reset every {reset_every}' if reset_every else ''))
-                print(f'{label}: written in {time.perf_counter() - start:.1f} s, '
-                      f'{os.path.getsize(journal)} bytes in the current segment',
-                      flush=True)
-                run_child('  start-up (read, check, replay)', 'replay', top, journal)
+                written = time.perf_counter() - start
+                size = os.path.getsize(journal)
+                emit('journal', label, f'written in {written:.1f} s, {size} bytes in the '
+                     'current segment', entries=args.entries, legs=legs,
+                     reset_every=reset_every, written_s=round(written, 3), segment_bytes=size)
+                run_child(f'  start-up (read, check, replay) of the {label}', 'replay', top,
+                          journal)
         if args.only in (None, 'chain'):
             folder = os.path.join(tmp, 'chain')
             os.mkdir(folder)

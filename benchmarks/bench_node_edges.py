@@ -261,6 +261,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--switch-legs', type=int, nargs='*', default=[3000, 30000])
     parser.add_argument('--bursts', type=int, nargs='*', default=[20000, 50000, 100000])
+    parser.add_argument('--json', action='store_true', help='one JSON object per line')
     parser.add_argument('--sender', type=int, help=argparse.SUPPRESS)
     parser.add_argument('--domain', type=int, default=150 + os.getpid() % 50)
     args = parser.parse_args(argv)
@@ -269,6 +270,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     with tempfile.TemporaryDirectory(prefix='andor_bench_edges_') as folder:
         for legs in args.switch_legs:
             r = run_switch(os.path.join(folder, f'switch{legs}'), args.domain, legs)
+            if args.json:
+                print(json.dumps({'case': 'switch', **r}), flush=True)
+                continue
             print(f'switch to a {r["legs"]}-leg hierarchical table: reply {r["reply_ms"]:.1f}'
                   f' ms, graph_switched after {r["switch_s"]:.1f} s; meanwhile get_plan '
                   f'median {r["plan_median_ms"]:.1f} / max {r["plan_max_ms"]:.0f} ms '
@@ -278,6 +282,9 @@ def main(argv: Optional[list[str]] = None) -> int:
                   flush=True)
         for reports in args.bursts:
             r = run_burst(os.path.join(folder, f'burst{reports}'), args.domain, reports)
+            if args.json:
+                print(json.dumps({'case': 'burst', **r}), flush=True)
+                continue
             print(f'burst of {r["reports"]}: sent in {r["send_s"]:.1f} s, all answered '
                   f'after {r["answered_s"]:.1f} s ({r["rate"]:.0f}/s), lost {r["lost"]}, '
                   f'overloaded {r["overloaded"]}; answers waited {r["waits"]} times, '
