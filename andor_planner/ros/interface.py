@@ -104,3 +104,48 @@ def planner_topic(planner: str, topic: str) -> str:
 def private(topic: str) -> str:
     """The node-relative form (``~/feasible``) of a topic or service name."""
     return topic if topic.startswith('/') else f'~/{topic}'
+
+
+# The endpoint table: what docs/ros_interface.md lists, checked against it by
+# test/package/test_docs.py (which reads this module with ast, without starting ROS). Plain
+# data: the node does not build its endpoints from it; it names what the constants above
+# mean to a client. Names are relative to the planner node; QoS is the name of the profile
+# above ('services_default': rclpy's default profile for services).
+
+#: (name, direction, message type, QoS name, meaning), one per endpoint of the node.
+ENDPOINTS = (
+    (SOLVED_NODES, 'in', 'std_msgs/msg/String', 'REPORT_SUBSCRIPTION_QOS',
+     'report: nodes perception confirms'),
+    (SOLVED_HYPERARCS, 'in', 'std_msgs/msg/String', 'REPORT_SUBSCRIPTION_QOS',
+     'report: hyper-arcs an agent completed'),
+    (FAILED_HYPERARCS, 'in', 'std_msgs/msg/String', 'REPORT_SUBSCRIPTION_QOS',
+     'report: hyper-arcs an agent tried and could not do'),
+    (AGENT_AVAILABILITY, 'in', 'std_msgs/msg/String', 'REPORT_SUBSCRIPTION_QOS',
+     'an agent leaves or comes back'),
+    (FEASIBLE, 'out', 'std_msgs/msg/String', 'LATCHED_QOS',
+     'what can be done now, with costs and agents, and the run\'s status'),
+    (FEASIBLE_DELTA, 'out', 'std_msgs/msg/String', 'DELTA_QOS',
+     'what changed in ~/feasible since the document before'),
+    (ASSIGNMENTS, 'out', 'std_msgs/msg/String', 'LATCHED_QOS',
+     'which agent does which feasible hyper-arc now'),
+    ('<agent>/' + NEXT_ACTION, 'out', 'std_msgs/msg/String', 'LATCHED_QOS',
+     'scope:arc the agent should do now, or empty'),
+    (GRAPH_DOT, 'out', 'std_msgs/msg/String', 'LATCHED_QOS',
+     'Graphviz DOT of the state, built only while someone subscribes'),
+    (EVENTS, 'out', 'std_msgs/msg/String', 'EVENTS_QOS',
+     'one answer per report item, undo and reset, and the node\'s own news'),
+    (DIAGNOSTICS, 'out', 'diagnostic_msgs/msg/DiagnosticArray', 'DIAGNOSTICS_QOS',
+     'the planner\'s health, every diagnostics_period'),
+    (GET_PLAN, 'service', 'std_srvs/srv/Trigger', 'services_default',
+     'the least-cost remaining plan, JSON in message'),
+    (UNDO, 'service', 'std_srvs/srv/Trigger', 'services_default',
+     'take back the last accepted report'),
+    (RESET, 'service', 'std_srvs/srv/Trigger', 'services_default',
+     'back to the initial state'),
+)
+
+#: The `action` of an event on ~/events: the report kinds (REPORT_TOPICS' values), undo and
+#: reset, and the node's own events (a run-time graph switch done or refused, a journal
+#: that failed).
+EVENT_ACTIONS = ('node', 'hyperarc', 'failed', 'availability', 'undo', 'reset',
+                 'graph_switched', 'graph_refused', 'journal')
