@@ -19,6 +19,7 @@ import datetime
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import time
@@ -48,8 +49,9 @@ BENCHMARKS: list[tuple[str, str, list[str], str]] = [
      'Where the start-up of a node on a 10 000-leg flat table goes, phase by phase.'),
     ('load', 'Under load (bench_load.py)',
      ['bench_load.py', '--rates', '1000,5000', '--duration', '10', '--runs', '1', '--json'],
-     'Node and publisher as separate processes, journal on, 20-leg table, 10 s per rate; '
-     'latency from publication to the answer on `~/events`.'),
+     'Node and publisher as separate processes, journal on, a generated 20-leg hierarchical '
+     'table, 10 s per target rate; latency from sending an accepted report to receiving a '
+     '`~/feasible` that includes it; lost: reports never answered on `~/events`.'),
     ('edges', 'Edges of the core (bench_edges.py)',
      ['bench_edges.py', '--depth', '5000', '--entries', '10000', '--json'],
      'A deep include chain, a long journal replayed at start-up (with and without resets), '
@@ -169,19 +171,54 @@ def cell(value: Any) -> str:
         return '`' + json.dumps(value) + '`'
     if value is None:
         return ''
-    return str(value).replace('|', '\\|').replace('\n', ' ')
+    # Temporary folders of the run say nothing about the measurement.
+    return re.sub(r'/tmp/[^ :]*/', '', str(value)).replace('|', '\\|').replace('\n', ' ')
+
+
+#: Columns left out of the tables: where a case's files were (temporary folders, this
+#: checkout), not what was measured.
+HIDDEN = ('file', 'core')
+
+
+def flatten(record: dict) -> dict:
+    """One level of nesting as columns: ``latency_ms: {median, p99}`` becomes
+    ``latency_ms median`` and ``latency_ms p99``."""
+    out: dict = {}
+    for key, value in record.items():
+        if key in HIDDEN:
+            continue
+        if isinstance(value, dict):
+            for inner, item in value.items():
+                out[f'{key} {inner}'] = item
+        else:
+            out[key] = value
+    return out
 
 
 def table(records: list[dict]) -> list[str]:
     """A Markdown table of records, one column per key (in the order they first appear)."""
     if not records:
         return ['(no records)']
+    records = [flatten(r) for r in records]
     keys: list[str] = []
     for record in records:
         keys.extend(k for k in record if k not in keys)
     lines = ['| ' + ' | '.join(keys) + ' |', '|' + '---|' * len(keys)]
     lines += ['| ' + ' | '.join(cell(r.get(k)) for k in keys) + ' |' for r in records]
     return lines
+
+
+def tables(records: list[dict]) -> list[str]:
+    """One table, or one per ``case`` when the records are of several kinds."""
+    cases = list(dict.fromkeys(r.get('case') for r in records))
+    if len(cases) <= 1:
+        return table(records)
+    lines: list[str] = []
+    for case in cases:
+        rows = [{k: v for k, v in r.items() if k != 'case'} for r in records
+                if r.get('case') == case]
+        lines += ['', f'`{case}`:', ''] + table(rows)
+    return lines[1:]
 
 
 def render(results: dict[str, Any]) -> str:
@@ -220,7 +257,7 @@ def render(results: dict[str, Any]) -> str:
             continue
         lines += ['', f'## {title}', '', method, '', f'`{bench["command"]}` '
                   f'(exit code {bench["exit_code"]}, {bench["seconds"]} s):', '']
-        lines += table(bench['records'])
+        lines += tables(bench['records'])
         for note in bench['notes']:
             lines += ['', f'Printed besides: `{note}`']
         for line in bench['stderr_tail']:

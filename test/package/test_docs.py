@@ -238,8 +238,7 @@ def test_every_rejection_code_is_documented_with_an_example_reason():
         assert code in rows, f'docs/ros_interface.md: no row for rejection code {code}'
         meaning, example = rows[code][0].rsplit('|', 1)
         assert meaning.strip() and example.strip(), code
-    stale = {r for r in rows if r not in codes and r in re.findall(r'^\| `([a-z_]+)` \|',
-                                                                     table, re.MULTILINE)}
+    stale = set(rows) - set(codes)
     assert not stale, f'codes in the doc that RejectionCode does not have: {stale}'
 
 
