@@ -8,9 +8,9 @@
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <!--
     heartbeatPeriod: a reliable writer asks its subscribers for acknowledgements every
-    50 ms instead of every 3 s. The node never has more than 9000 answers on ~/events
-    unacknowledged (answers.py); with 3 s it waited up to 3 s for acknowledgements from
-    subscribers that had everything long ago.
+    50 ms instead of every 3 s. The node never has more than ANSWER_WINDOW answers on
+    ~/events unacknowledged (andor_planner/ros/interface.py, answers.py); with 3 s it waited
+    up to 3 s for acknowledgements from subscribers that had everything long ago.
   -->
   <data_writer profile_name="andor_planner_node_writers" is_default_profile="true">
     <times>
@@ -21,8 +21,10 @@
     </times>
   </data_writer>
   <!--
-    resourceLimitsQos: the node's keep-all report subscriptions hold up to 10 000 reports
-    it has not taken yet (Fast DDS's default: 5000). Beyond that a reader stops
+    resourceLimitsQos: the node's keep-all report subscriptions hold as many reports it has
+    not taken yet as its report queue: REPORT_QUEUE_DEPTH in andor_planner/ros/interface.py
+    (Fast DDS's default: 5000). test/package/test_docs.py and test/ros/test_dds_profiles.py
+    check both values below against that constant. Beyond that a reader stops
     acknowledging, and the reporter resends only at its own writer's next heartbeat
     (3 s by default): a burst faster than the executor takes it then crawls.
   -->
