@@ -179,7 +179,8 @@ def main(argv: Optional[list[str]] = None) -> None:
     parser.add_argument('--repeats', type=int, default=1,
                         help='interleaved runs per case (figures are medians)')
     parser.add_argument('--only', default='', help='comma-separated graph keys')
-    parser.add_argument('--quick', action='store_true', help='only the issue-10 cases')
+    parser.add_argument('--quick', action='store_true',
+                        help='only the large tables and the Kitchen')
     parser.add_argument('--baseline', metavar='DIR',
                         help='also run every case with the core of this checkout')
     args = parser.parse_args(argv)
