@@ -26,6 +26,8 @@ ASSIGNMENTS = 'assignments'
 #: What changed in ~/feasible since the document before (andor_planner/feasible_delta/1).
 FEASIBLE_DELTA = 'feasible_delta'
 GRAPH_DOT = 'graph_dot'
+#: The graph's structure, latched (JSON; the picture feed of the dashboard).
+GRAPH = 'graph'
 NEXT_ACTION = 'next_action'          # per agent: <agent>/next_action
 # Answers out (std_msgs/String JSON, one per report item, undo and reset).
 EVENTS = 'events'
