@@ -22,7 +22,7 @@ from andor_planner.core.documents import (assignments_document, dumps, feasible_
                                           plan_document)
 from andor_planner.core.graph import load_graph
 from andor_planner.core.session import Session
-from andor_planner.state_view import status_lines, watch_panel
+from andor_planner.cli.state_view import status_lines, watch_panel
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SHIPPED = os.path.join(ROOT, 'graphs', 'TableAssembly.txt')
@@ -338,25 +338,26 @@ def test_watch_panel_shows_progress_agents_and_events():
 
 
 def test_the_default_node_is_the_planners_own_name():
-    # cli.py cannot import interface.py (it loads rclpy), so it keeps a copy of the name.
+    # The cli package cannot import interface.py (it loads rclpy), so it keeps a copy of the name.
     from andor_planner.cli import DEFAULT_NODE
     from andor_planner.ros.interface import DEFAULT_PLANNER
     assert DEFAULT_NODE == DEFAULT_PLANNER
 
 
 def test_a_report_is_matched_to_its_own_event_only():
-    from andor_planner.ros.planner_client import _answers
+    from andor_planner.client import make_report
     payload = {'name': 'h2', 'graph': 'TableAssembly:h1:ConnectLegPlate', 'agent': 'robot'}
     text = json.dumps(payload)
+    report = make_report('hyperarc', text)
     ours = {'source': 'solved_hyperarcs', 'accepted': True, 'name': 'h2',
             'graph': 'TableAssembly:h1:ConnectLegPlate', 'agent': 'robot'}
-    assert _answers(ours, 'solved_hyperarcs', payload, text)
+    assert report.answered_by(ours)
     for other in ({'source': 'solved_nodes'}, {'name': 'h3'},
                   {'graph': 'TableAssembly:h2:ConnectLegPlate'}, {'agent': 'human'}):
-        assert not _answers({**ours, **other}, 'solved_hyperarcs', payload, text), other
+        assert not report.answered_by({**ours, **other}), other
     # Without a graph, the event names the scope the name resolved to: any matches.
-    assert _answers(ours, 'solved_hyperarcs', {'name': 'h2'}, '{"name": "h2"}')
+    assert make_report('hyperarc', {'name': 'h2'}).answered_by(ours)
     # A message refused whole is named by the start of its text.
     refused = {'source': 'solved_hyperarcs', 'accepted': False, 'name': text[:57] + '...',
                'graph': None, 'agent': None}
-    assert len(text) > 60 and _answers(refused, 'solved_hyperarcs', payload, text)
+    assert len(text) > 60 and report.answered_by(refused)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Iterable, Optional
 
-from .core.costs import format_cost
+from ..core.costs import format_cost
 
 #: Rows of the feasible set and of the event log shown before "... and N more".
 SHOWN_FEASIBLE = 12
