@@ -368,6 +368,10 @@ class PlannerClient:
         """Whether the planner subscribes to reports of `kind` (failed: the failures issue)."""
         return self.node.count_subscribers(self.publishers[kind].topic_name) > 0
 
+    def hears_events(self) -> bool:
+        """Whether the planner's ~/events has matched us (answers can reach us)."""
+        return self._events.get_publisher_count() > 0
+
     def send(self, kind: str, text: str) -> None:
         """Publish a report's text now and expect no answer (for tests of odd input)."""
         self.publishers[kind].publish(String(data=text))
@@ -558,7 +562,7 @@ class BlockingClient:
         client = self.client
         topic = client.topic(KIND_TOPICS[kind])
         if not self.spin_until(lambda: client.matched(kind), timeout):
-            if client._events.get_publisher_count() > 0:
+            if client.hears_events():
                 raise NoPlannerError(
                     f'the planner at {self.planner} does not listen on {topic} (nothing '
                     f'matched within {self.timeout:g} s); does this planner take such '

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from collections import deque
 from concurrent.futures import Future, InvalidStateError
-from dataclasses import dataclass
 import json
 import sys
 import threading
@@ -25,13 +24,11 @@ import rclpy
 from rclpy.exceptions import NameValidationException, ParameterException
 import rclpy.logging
 from rclpy.node import Node
-from std_msgs.msg import String
-from std_srvs.srv import Trigger
 
+from ..client import PlannerClient
 from ..web.picture import FOLDS, LAYOUTS
-from .interface import (ASSIGNMENTS, DEFAULT_PLANNER, EVENTS, EVENTS_QOS, FAILED_HYPERARCS,
-                        FEASIBLE, GET_PLAN, GRAPH_DOT, LATCHED_QOS, planner_topic,
-                        REPORT_QOS, RESET, SOLVED_HYPERARCS, SOLVED_NODES, UNDO)
+from .interface import (DEFAULT_PLANNER, FAILED_HYPERARCS, GET_PLAN, GRAPH_DOT,
+                        SOLVED_HYPERARCS, SOLVED_NODES)
 from .planner_node import ignore_late_interrupts, spin_until_shutdown
 
 NODE_NAME = 'dashboard'
@@ -81,16 +78,6 @@ class DashboardConfigError(Exception):
     """A parameter value the dashboard cannot run with."""
 
 
-@dataclass
-class _Waiting:
-    """A report sent from a page, waiting for the planner's event."""
-
-    source: str
-    name: str
-    graph: Optional[str]
-    future: Future
-
-
 def _settle(future: Future, value: Any) -> None:
     """Give a future its result unless whoever waited for it gave up."""
     if not future.done():
@@ -106,11 +93,10 @@ class DashboardNode(Node):
     Parameters (read-only, see `PARAMETERS`): planner, host, port, token, layout,
     fold_inactive, max_picture_items.
 
-    Subscriptions (std_msgs/String): <planner>/feasible, <planner>/assignments,
-    <planner>/graph_dot (latched: reliable, transient_local, depth 1), <planner>/events
-    (reliable, volatile). Publishers: <planner>/solved_nodes, <planner>/solved_hyperarcs,
-    <planner>/failed_hyperarcs (the planner's report QoS). Clients: <planner>/get_plan
-    (after every new revision), <planner>/undo, <planner>/reset.
+    Talks to the planner through one `andor_planner.client.PlannerClient`: follows its
+    ~/feasible, ~/assignments and ~/events, and ~/graph_dot for the picture; reports on its
+    report topics (each page's report gets the planner's answer to it); calls
+    <planner>/get_plan (after every new revision), <planner>/undo, <planner>/reset.
 
     It is the server's `PlannerLink`: `snapshot`, `report` and `trigger` may be called from
     the web server's thread.
@@ -129,7 +115,6 @@ class DashboardNode(Node):
         self._connected = False
         self._events_connected = False
         self._failures_supported = False
-        self._waiting: list[_Waiting] = []
         self._plan_in_flight = False
         self._server = None
         try:
@@ -156,26 +141,16 @@ class DashboardNode(Node):
         return planner
 
     def _create_endpoints(self) -> None:
-        def topic(name: str) -> str:
-            return planner_topic(self.planner, name)
-
         try:
-            self.create_subscription(String, topic(FEASIBLE), self._on_feasible, LATCHED_QOS)
+            self.client = PlannerClient(self, self.planner, watch_period=WATCH_PERIOD)
         except NameValidationException as err:
             raise DashboardConfigError(f'planner {self.planner!r} is not a node name: '
                                        f'{err}') from None
-        self.create_subscription(String, topic(ASSIGNMENTS), self._on_assignments,
-                                 LATCHED_QOS)
-        self.create_subscription(String, topic(GRAPH_DOT), self._on_dot, LATCHED_QOS)
-        self.create_subscription(String, topic(EVENTS), self._on_event, EVENTS_QOS)
-        self._report_pubs = {kind: self.create_publisher(String, topic(name), REPORT_QOS)
-                             for kind, name in REPORT_TOPIC.items()}
-        self._failed_topic = topic(FAILED_HYPERARCS)
-        self._feasible_topic = topic(FEASIBLE)
-        self._events_topic = topic(EVENTS)
-        self._plan_client = self.create_client(Trigger, topic(GET_PLAN))
-        self._triggers = {UNDO: self.create_client(Trigger, topic(UNDO)),
-                          RESET: self.create_client(Trigger, topic(RESET))}
+        self.client.on_feasible = self._on_feasible
+        self.client.on_assignments = self._on_assignments
+        self.client.on_event = self._on_event
+        # The picture's feed.
+        self.client.follow(GRAPH_DOT, self._on_dot, raw=True)
         self.create_timer(WATCH_PERIOD, self._watch)
 
     def _param(self, name: str):
@@ -191,61 +166,28 @@ class DashboardNode(Node):
 
     # ------------------------------------------------------------------------------------
     # what the planner publishes
-    def _decode(self, msg: String, what: str) -> Optional[dict]:
-        try:
-            doc = json.loads(msg.data)
-        except ValueError:
-            doc = None
-        if not isinstance(doc, dict):
-            self.get_logger().warning(f'{what}: not a JSON document; is {self.planner} an '
-                                      'andor_planner node?')
-            return None
-        return doc
-
-    def _on_feasible(self, msg: String) -> None:
-        doc = self._decode(msg, FEASIBLE)
-        if doc is None:
-            return
+    def _on_feasible(self, doc: dict) -> None:
         with self._lock:
             self._feasible = doc
             self._connected = True
         self._changed()
         self._request_plan()
 
-    def _on_assignments(self, msg: String) -> None:
-        doc = self._decode(msg, ASSIGNMENTS)
-        if doc is not None:
-            with self._lock:
-                self._assignments = doc
-            self._changed()
-
-    def _on_dot(self, msg: String) -> None:
+    def _on_assignments(self, doc: dict) -> None:
         with self._lock:
-            self._dot = msg.data
+            self._assignments = doc
         self._changed()
 
-    def _on_event(self, msg: String) -> None:
-        event = self._decode(msg, EVENTS)
-        if event is None:
-            return
-        event['received_at'] = time.time()
+    def _on_dot(self, text: str) -> None:
+        with self._lock:
+            self._dot = text
+        self._changed()
+
+    def _on_event(self, event: dict) -> None:
+        event = {**event, 'received_at': time.time()}
         with self._lock:
             self._events.append(event)
-            waiting = self._match(event)
-        if waiting is not None:
-            _settle(waiting.future, event)
         self._changed()
-
-    def _match(self, event: dict) -> Optional[_Waiting]:
-        """The oldest report from a page that this event answers (same topic and name; the
-        same scope where the page named one)."""
-        self._waiting = [w for w in self._waiting if not w.future.done()]
-        for waiting in self._waiting:
-            if (waiting.source == event.get('source') and waiting.name == event.get('name')
-                    and waiting.graph in (None, event.get('graph'))):
-                self._waiting.remove(waiting)
-                return waiting
-        return None
 
     def _request_plan(self) -> None:
         """Ask for the plan of the latest revision, one request at a time."""
@@ -253,10 +195,10 @@ class DashboardNode(Node):
             revision = (self._feasible or {}).get('revision')
             if (self._plan_in_flight or revision is None
                     or (self._plan or {}).get('revision') == revision
-                    or not self._plan_client.service_is_ready()):
+                    or not self.client.service(GET_PLAN).service_is_ready()):
                 return
             self._plan_in_flight = True
-        self._plan_client.call_async(Trigger.Request()).add_done_callback(self._on_plan)
+        self.client.call(GET_PLAN).add_done_callback(self._on_plan)
 
     def _on_plan(self, future) -> None:
         try:
@@ -275,9 +217,10 @@ class DashboardNode(Node):
     def _watch(self) -> None:
         """Whether the planner is there (its state, its events), and whether it takes
         failure reports."""
-        connected = self.count_publishers(self._feasible_topic) > 0
-        events = self.count_publishers(self._events_topic) > 0
-        failures = self.count_subscribers(self._failed_topic) > 0
+        self.client.watch()
+        connected = self.client.present
+        events = self.client.hears_events()
+        failures = self.client.takes('failed')
         with self._lock:
             now = (connected, events, failures)
             changed = now != (self._connected, self._events_connected,
@@ -300,25 +243,30 @@ class DashboardNode(Node):
                     'dot': self._dot}
 
     def report(self, kind: str, item: dict) -> Future:
-        """Publish one report item; the future gets the planner's event for it."""
+        """Send one report item; the future gets the planner's event for it."""
         from ..web.server import PlannerUnavailable
-        publisher = self._report_pubs[kind]
-        if publisher.get_subscription_count() == 0:
+        topic = self.client.topic(REPORT_TOPIC[kind])
+        if not self.client.takes(kind):
             if kind == 'failed':
                 raise PlannerUnavailable(f'{self.planner} does not take failure reports '
-                                         f'(nothing subscribes to {publisher.topic_name})')
-            raise PlannerUnavailable(f'no planner listens on {publisher.topic_name}')
-        future: Future = Future()
-        with self._lock:
-            self._waiting.append(_Waiting(REPORT_TOPIC[kind], item['name'], item.get('graph'),
-                                          future))
-        publisher.publish(String(data=json.dumps(item)))
-        return future
+                                         f'(nothing subscribes to {topic})')
+            raise PlannerUnavailable(f'no planner listens on {topic}')
+        answer: Future = Future()
+
+        def answered(future: Future) -> None:
+            try:
+                _settle(answer, future.result())
+            except Exception as err:  # noqa: B902 - the planner went: told to the page
+                if not answer.done():
+                    answer.set_exception(PlannerUnavailable(str(err)))
+
+        self.client.report(kind, item).future.add_done_callback(answered)
+        return answer
 
     def trigger(self, service: str) -> Future:
         """Call the planner's undo or reset; the future gets (success, event)."""
         from ..web.server import PlannerUnavailable
-        client = self._triggers[service]
+        client = self.client.service(service)
         if not client.service_is_ready():
             raise PlannerUnavailable(f'{client.srv_name} is not offered')
         result: Future = Future()
@@ -332,7 +280,7 @@ class DashboardNode(Node):
                 response = None
             _settle(result, (bool(response is not None and response.success), event))
 
-        client.call_async(Trigger.Request()).add_done_callback(answered)
+        self.client.call(service).add_done_callback(answered)
         return result
 
 

@@ -4,13 +4,14 @@ For each of its agents it follows ``<planner>/<agent>/next_action``, "executes" 
 (waits ``--delay`` seconds on a timer, never blocking the executor) and reports it on
 ``<planner>/solved_hyperarcs`` as ``{"name", "graph", "agent"}``. With ``--confirm-states``
 (the default) it also plays perception: every node ``<planner>/feasible`` offers is confirmed
-on ``<planner>/solved_nodes``. It follows ``<planner>/events`` for the answers to its own
-reports, matching them by their ``code``: a report the planner refused as ``overloaded`` is
-sent again after a short while; other refusals are logged. With ``--fail-probability`` it
-reports some actions as failed on ``<planner>/failed_hyperarcs`` instead, and tries one
-again when the planner still wants it (its ``failures_to_block`` not reached yet). Beside
-the planner on the shipped graph, ``--agent robot`` alone plays the table assembly to the
-end; add ``--agent human`` to simulate the human too.
+on ``<planner>/solved_nodes``. It talks through `andor_planner.client`, which gives back the
+planner's answer to each of its reports; it acts on their ``code``: a report the planner
+refused as ``overloaded`` is sent again after a short while; other refusals are logged.
+With ``--fail-probability`` it reports some actions as failed on
+``<planner>/failed_hyperarcs`` instead, and tries one again when the planner still wants
+it (its ``failures_to_block`` not reached yet). Beside the planner on the shipped graph,
+``--agent robot`` alone plays the table assembly to the end; add ``--agent human`` to
+simulate the human too.
 
     example_executor --agent robot --agent human --delay 0.5 --exit-when-solved
 """
@@ -20,6 +21,7 @@ import argparse
 import json
 import random
 import sys
+from concurrent.futures import Future
 from typing import Optional
 
 import rclpy
@@ -27,13 +29,11 @@ import rclpy.logging
 from rclpy.node import Node
 from rclpy.timer import Timer
 from rclpy.utilities import remove_ros_args
-from std_msgs.msg import String
 
-from ..core.outcomes import excerpt, RejectionCode
-from .interface import (DEFAULT_PLANNER, EVENTS, EVENTS_QOS, FEASIBLE, LATCHED_QOS,
-                        next_action_topic, planner_topic, REPORT_QOS, REPORT_TOPICS)
+from ..client import PlannerClient, Report, split_action
+from ..core.outcomes import RejectionCode
+from .interface import DEFAULT_PLANNER
 from .process import EXIT_USAGE, init_ros, RosArgumentsError, spin_until_shutdown
-from .wire import EXCERPT_CHARACTERS
 
 #: Exit code with --exit-when-solved when the planner reached a dead end instead.
 EXIT_DEAD_END = 1
@@ -42,22 +42,16 @@ RESEND_DELAY = 0.5
 #: Refusals that only mean someone else was quicker (the plan has moved on): not warnings.
 _OVERTAKEN = frozenset({RejectionCode.ALREADY_SOLVED, RejectionCode.NOT_OFFERED,
                         RejectionCode.CONSUMED})
-
-
-def split_scoped_name(scoped: str) -> tuple[str, str]:
-    """``TableAssembly:h1:ConnectLegPlate:h2`` -> (``TableAssembly:h1:ConnectLegPlate``,
-    ``h2``): the arc name is the last field, the scope all before it."""
-    scope, _, name = scoped.rpartition(':')
-    return scope, name
+#: The old name of `andor_planner.client.split_action`.
+split_scoped_name = split_action
 
 
 class ExampleExecutor(Node):
     """Executes the next actions the planner gives its agents, and confirms states.
 
-    Subscriptions: ``<planner>/<agent>/next_action`` for each agent and, with confirm_states,
-    ``<planner>/feasible`` (both latched); ``<planner>/events``. Publishers:
-    ``<planner>/solved_hyperarcs`` and ``<planner>/solved_nodes`` (the planner node's report
-    QoS).
+    Talks to the planner through one `andor_planner.client.PlannerClient`: it follows
+    ``<planner>/<agent>/next_action`` for each agent and, with confirm_states or
+    exit_when_solved, ``<planner>/feasible``; each report's answer comes back to it.
     """
 
     def __init__(self, agents: list[str], delay: float, planner: str = DEFAULT_PLANNER,
@@ -78,29 +72,20 @@ class ExampleExecutor(Node):
         self.dead_end: Optional[str] = None
         #: Reports refused as overloaded and sent again (a count, for the log and tests).
         self.resent = 0
-        self._report_pubs = {kind: self.create_publisher(String, planner_topic(planner, topic),
-                                                         REPORT_QOS)
-                             for topic, kind in REPORT_TOPICS.items()}
         # Per agent: the action the planner wants now, and the one being executed.
         self._wanted: dict[str, str] = {}
         self._running: dict[str, tuple[str, Timer]] = {}
-        for agent in agents:
-            self.create_subscription(
-                String, planner_topic(planner, next_action_topic(agent)),
-                lambda msg, agent=agent: self._on_next_action(agent, msg.data), LATCHED_QOS)
         # Nodes already confirmed and still offered: not confirmed twice while the planner
         # works through the report.
         self._confirmed: set[tuple[str, str]] = set()
         self._confirm_states = confirm_states
-        if confirm_states or exit_when_solved:
-            self.create_subscription(String, planner_topic(planner, FEASIBLE),
-                                     self._on_feasible, LATCHED_QOS)
-        # Reports sent and not answered yet (payload -> kind), and those to send again.
-        self._unanswered: dict[str, str] = {}
-        self._to_resend: set[str] = set()
+        # Reports the planner refused as overloaded, to send again: (kind, payload).
+        self._to_resend: list[tuple[str, str]] = []
         self._resend_timer: Optional[Timer] = None
-        self.create_subscription(String, planner_topic(planner, EVENTS), self._on_event,
-                                 EVENTS_QOS)
+        self.planner = PlannerClient(self, planner, agents=tuple(agents),
+                                     follow_state=confirm_states or exit_when_solved)
+        self.planner.on_next_action = self._on_next_action
+        self.planner.on_feasible = self._on_feasible
         self.get_logger().info(f'executing for {", ".join(agents)} (delay {delay} s), '
                                f'planner {planner}; confirming states: {confirm_states}')
 
@@ -118,7 +103,7 @@ class ExampleExecutor(Node):
         action, timer = self._running.pop(agent)
         self.destroy_timer(timer)
         if self._wanted.get(agent) == action:
-            scope, name = split_scoped_name(action)
+            scope, name = split_action(action)
             if self.fail_probability and self._rng.random() < self.fail_probability:
                 self.failed += 1
                 self._send('failed', failure_payload(name, scope, agent))
@@ -134,12 +119,7 @@ class ExampleExecutor(Node):
             if wanted:
                 self._start(agent, wanted)
 
-    def _on_feasible(self, msg: String) -> None:
-        try:
-            doc = json.loads(msg.data)
-        except ValueError:
-            self.get_logger().error('feasible: not JSON; is this the planner?')
-            return
+    def _on_feasible(self, doc: dict) -> None:
         if doc.get('solved'):
             self.get_logger().info('the graph is solved')
             if self.exit_when_solved:
@@ -166,36 +146,28 @@ class ExampleExecutor(Node):
     # ------------------------------------------------------------------------------------
     # reports out, answers in
     def _send(self, kind: str, payload: str) -> None:
-        self._unanswered[payload] = kind
-        self._report_pubs[kind].publish(String(data=payload))
+        report = self.planner.report(kind, payload)
+        report.future.add_done_callback(lambda future: self._answered(report, future))
 
-    def _on_event(self, msg: String) -> None:
-        """Match the planner's answer to one of our reports by its code."""
-        try:
-            event = json.loads(msg.data)
-        except ValueError:
+    def _answered(self, report: Report, future: Future) -> None:
+        """The planner's answer to one of our reports (matched to it by the client)."""
+        if future.cancelled():
             return
-        if not isinstance(event, dict) or event.get('action') not in self._report_pubs:
+        error = future.exception()
+        if error is not None:
+            self.get_logger().warning(f'no answer to {report.text}: {error}')
             return
-        if event.get('code') == RejectionCode.OVERLOADED:
-            self._resend_later(event.get('name'))
-            return
-        action = event['action']
-        agent = event.get('agent') if action in ('hyperarc', 'failed') else None
-        if action == 'failed':
-            payload = failure_payload(event.get('name'), event.get('graph'), agent)
-        else:
-            payload = report_payload(event.get('name'), event.get('graph'), agent)
-        if self._unanswered.pop(payload, None) is None:
-            return
-        if event.get('accepted'):
-            if action == 'failed':
-                self._try_again(agent, f'{event.get("graph")}:{event.get("name")}')
-            return
+        event = future.result()
         code = event.get('code')
-        log = self.get_logger().info if code in _OVERTAKEN else self.get_logger().warning
-        log(f'{event["action"]} {event.get("graph")}:{event.get("name")} refused '
-            f'[{code}]: {event.get("reason")}')
+        if code == RejectionCode.OVERLOADED:
+            self._resend_later(report)
+        elif event.get('accepted'):
+            if report.kind == 'failed':
+                self._try_again(event.get('agent'), f'{event.get("graph")}:{event.get("name")}')
+        else:
+            log = self.get_logger().info if code in _OVERTAKEN else self.get_logger().warning
+            log(f'{event.get("action")} {event.get("graph")}:{event.get("name")} refused '
+                f'[{code}]: {event.get("reason")}')
 
     def _try_again(self, agent: str, action: str) -> None:
         """The planner took our failure of `action`. If it still wants it of us (its
@@ -208,24 +180,21 @@ class ExampleExecutor(Node):
         self.get_logger().info(f'{agent}: the planner still wants {action}; trying again')
         self._start(agent, action)
 
-    def _resend_later(self, named: object) -> None:
-        """The planner read nothing of a report it refused as overloaded; the event names it
-        by the start of its text: send every unanswered report of ours so named again."""
-        refused = [p for p in self._unanswered if excerpt(p, EXCERPT_CHARACTERS) == named]
-        self._to_resend.update(refused)
-        if refused and self._resend_timer is None:
+    def _resend_later(self, report: Report) -> None:
+        """The planner read nothing of a report it refused as overloaded: send it again
+        after a short while."""
+        self._to_resend.append((report.kind, report.text))
+        if self._resend_timer is None:
             self._resend_timer = self.create_timer(RESEND_DELAY, self._resend)
 
     def _resend(self) -> None:
         self.destroy_timer(self._resend_timer)
         self._resend_timer = None
-        for payload in sorted(self._to_resend):
-            kind = self._unanswered.get(payload)
-            if kind is not None:
-                self.resent += 1
-                self.get_logger().info(f'the planner was overloaded; sending again: {payload}')
-                self._send(kind, payload)
-        self._to_resend.clear()
+        resend, self._to_resend = self._to_resend, []
+        for kind, payload in resend:
+            self.resent += 1
+            self.get_logger().info(f'the planner was overloaded; sending again: {payload}')
+            self._send(kind, payload)
 
 
 def report_payload(name: str, scope: str, agent: Optional[str] = None) -> str:
