@@ -20,18 +20,14 @@ import urllib.request
 
 import pytest
 from rclpy.node import Node
-from std_msgs.msg import String
 
 # The subprocess helpers of the ROS tests (environment, entry points, domains).
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 'ros'))
-from ros_harness import (answers_to, entry_point, LocalhostRos, ros_environment,  # noqa: E402
+from ros_harness import (answer_of, entry_point, LocalhostRos, ros_environment,  # noqa: E402
                          subprocess_domain, unique_namespace, wait_on)
 
-from andor_planner.ros.interface import (ASSIGNMENTS, EVENTS, EVENTS_QOS,  # noqa: E402
-                                         FAILED_HYPERARCS, FEASIBLE, LATCHED_QOS,
-                                         planner_topic, REPORT_QOS, SOLVED_HYPERARCS,
-                                         SOLVED_NODES)
+from andor_planner.client import PlannerClient  # noqa: E402
 
 #: Generous: two processes discover each other and a browser starts on a loaded 2-core box.
 TIMEOUT = 30.0
@@ -65,7 +61,8 @@ def wait_until(condition: Callable[[], object], what: str, timeout: float = TIME
 
 class Watcher(Node):
     """Sees what the planner publishes (each ~/feasible with its source timestamp), and sends
-    reports the way perception or an executor would."""
+    reports the way perception or an executor would: an `andor_planner.client.PlannerClient`
+    on this node, with waits for the tests."""
 
     def __init__(self, planner: str, **kwargs):
         super().__init__('dashboard_test_watcher', **kwargs)
@@ -76,33 +73,22 @@ class Watcher(Node):
         self.events: list[dict] = []
         #: revision -> wall-clock time (s) the planner published that ~/feasible.
         self.published_at: dict[int, float] = {}
-        self.create_subscription(String, self.topic(FEASIBLE), self._on_feasible, LATCHED_QOS)
-        self.create_subscription(String, self.topic(ASSIGNMENTS), self._on_assignments,
-                                 LATCHED_QOS)
-        self.create_subscription(String, self.topic(EVENTS), self._on_event, EVENTS_QOS)
-        self.publishers_by_kind = {
-            'node': self.create_publisher(String, self.topic(SOLVED_NODES), REPORT_QOS),
-            'hyperarc': self.create_publisher(String, self.topic(SOLVED_HYPERARCS),
-                                              REPORT_QOS)}
+        self.client = PlannerClient(self, planner)
+        self.client.on_feasible = self._on_feasible
+        self.client.on_assignments = lambda doc: self._notify(
+            lambda: setattr(self, 'assignments', doc))
+        self.client.on_event = lambda event: self._notify(lambda: self.events.append(event))
 
-    def topic(self, name: str) -> str:
-        return planner_topic(self.planner, name)
-
-    def _on_feasible(self, msg: String, info) -> None:
+    def _notify(self, change: Callable[[], None]) -> None:
         with self.changed:
-            self.feasible = json.loads(msg.data)
-            self.published_at[self.feasible['revision']] = info['source_timestamp'] / 1e9
+            change()
             self.changed.notify_all()
 
-    def _on_assignments(self, msg: String) -> None:
-        with self.changed:
-            self.assignments = json.loads(msg.data)
-            self.changed.notify_all()
-
-    def _on_event(self, msg: String) -> None:
-        with self.changed:
-            self.events.append(json.loads(msg.data))
-            self.changed.notify_all()
+    def _on_feasible(self, doc: dict) -> None:
+        def change() -> None:
+            self.feasible = doc
+            self.published_at[doc['revision']] = self.client.feasible_stamp
+        self._notify(change)
 
     def wait_for(self, condition: Callable[[], bool], what: str,
                  timeout: float = TIMEOUT) -> None:
@@ -110,25 +96,21 @@ class Watcher(Node):
 
     def wait_connected(self) -> None:
         self.wait_for(lambda: self.feasible is not None and self.assignments is not None
-                      and all(p.get_subscription_count() > 0
-                              for p in self.publishers_by_kind.values()), 'the planner')
+                      and all(self.client.matched(kind) for kind in ('node', 'hyperarc')),
+                      'the planner')
 
     def takes_failures(self) -> bool:
         """Whether the planner subscribes to failure reports (the failures issue)."""
-        return self.count_subscribers(self.topic(FAILED_HYPERARCS)) > 0
+        return self.client.takes('failed')
 
     def report(self, kind: str, name: str, graph: Optional[str] = None,
                agent: Optional[str] = None) -> dict:
-        """Send one report and return the planner's event for it: the first after it from
-        that topic naming the item (a late event of an undo or reset through the dashboard,
-        say, may come in between)."""
+        """Send one report and return the planner's answer to it (matched by the client: a
+        late event of an undo or reset through the dashboard, say, may come in between)."""
         item = {'name': name, **({'graph': graph} if graph else {}),
                 **({'agent': agent} if agent else {})}
-        before = len(self.events)
-        self.publishers_by_kind[kind].publish(String(data=json.dumps(item)))
-        self.wait_for(lambda: answers_to(self.events[before:], kind, (name,)),
-                      f'the event for {item}')
-        return answers_to(self.events[before:], kind, (name,))[0]
+        return answer_of(self.client.report(kind, item), lambda: f'last feasible: '
+                         f'{self.feasible}', TIMEOUT)
 
     def play_cheapest(self) -> dict:
         """One step of the golden traces' policy: the cheapest offered item, nodes first on

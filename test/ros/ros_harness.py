@@ -4,6 +4,7 @@ Imported by the tests of this folder after conftest.py has set up the ROS enviro
 """
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import itertools
 import json
@@ -24,16 +25,13 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters, SetParameters
 from diagnostic_msgs.msg import DiagnosticArray
-from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from andor_planner.client import PlannerClient, Report
 from andor_planner.core.documents import (assignments_document, dumps, event_document,
                                           feasible_document, plan_document, scoped_name)
-from andor_planner.core.outcomes import excerpt
 from andor_planner.core.session import Session
-from andor_planner.ros.interface import (ASSIGNMENTS, DEFAULT_PLANNER, DIAGNOSTICS, EVENTS,
-                                         FEASIBLE, GET_PLAN, GRAPH_DOT, LATCHED_QOS,
-                                         next_action_topic, planner_topic, REPORT_QOS,
+from andor_planner.ros.interface import (DEFAULT_PLANNER, DIAGNOSTICS, GET_PLAN, GRAPH_DOT,
                                          REPORT_TOPICS, RESET, UNDO)
 from andor_planner.ros.planner_node import PlannerNode
 
@@ -42,29 +40,6 @@ TIMEOUT = 20.0
 PLANNER = DEFAULT_PLANNER
 #: The topic each report kind is sent on (the `source` of its events).
 SOURCE = {kind: topic for topic, kind in REPORT_TOPICS.items()}
-
-
-def _reported_name(payload: str) -> Optional[str]:
-    """The item name a single-item report payload names (None: a list, or not readable,
-    whose answer is named by the start of its text or by its first item)."""
-    text = payload.strip()
-    if not text or text[0] not in '[{"':
-        return text or None
-    try:
-        value = json.loads(text)
-    except ValueError:
-        return None
-    if isinstance(value, dict) and isinstance(value.get('name'), str):
-        return value['name']
-    return value if isinstance(value, str) else None
-
-
-def answers_to(events: list[dict], kind: str, names: Optional[tuple[str, ...]]) -> list[dict]:
-    """The events answering a report of `kind` that named one of `names` (None: any), in
-    order: events from the report's own topic only, since the node's own events and late
-    answers to other reports may come in between."""
-    return [e for e in events if e['source'] == SOURCE[kind]
-            and (names is None or e.get('name') in names)]
 
 
 def assert_code(event: dict, *codes: str) -> None:
@@ -130,7 +105,9 @@ def wait_on(changed: threading.Condition, condition: Callable[[], bool], what: s
 
 
 class Probe(Node):
-    """A client of the planner node: sends reports, records what the planner publishes."""
+    """A client of the planner node for the tests: an `andor_planner.client.PlannerClient`
+    on this node, whose documents and events it records (with a condition to wait on), and
+    the planner's parameters, diagnostics and parameter events beside it."""
 
     def __init__(self, name: str, agents: tuple[str, ...] = ('robot', 'human'),
                  planner: str = PLANNER, **kwargs):
@@ -147,32 +124,28 @@ class Probe(Node):
         self.diagnostics: Optional[DiagnosticArray] = None
         #: (parameter, value) of the planner's parameter changes, in order.
         self.parameter_changes: list[tuple[str, object]] = []
-        history = LATCHED_QOS
-
-        def topic(name: str) -> str:
-            return planner_topic(planner, name)
-        self.create_subscription(String, topic(FEASIBLE), self._on_feasible, history)
-        self.create_subscription(String, topic(ASSIGNMENTS),
-                                 self._recorder('assignments', json.loads), history)
-        self.create_subscription(String, topic(GRAPH_DOT), self._recorder('dot', str),
-                                 history)
-        self.create_subscription(String, topic(EVENTS), self._on_event, 100)
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS,
-                                 self._recorder('diagnostics', None), 10)
+        self.client = PlannerClient(self, planner, agents=agents)
+        self.client.on_feasible = self._on_feasible
+        self.client.on_assignments = lambda doc: self._notify(
+            lambda: setattr(self, 'assignments', doc))
+        self.client.on_event = lambda event: self._notify(lambda: self.events.append(event))
+        self.client.on_next_action = self._on_next
+        self.client.follow(GRAPH_DOT, lambda text: self._notify(
+            lambda: setattr(self, 'dot', text)), raw=True)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS, lambda msg: self._notify(
+            lambda: setattr(self, 'diagnostics', msg)), 10)
         self.create_subscription(ParameterEvent, '/parameter_events',
                                  self._on_parameter_event, 100)
-        for agent in agents:
-            self.create_subscription(String, topic(next_action_topic(agent)),
-                                     lambda msg, agent=agent: self._on_next(agent, msg),
-                                     history)
-        self.publishers_by_kind = {kind: self.create_publisher(String, topic(name), REPORT_QOS)
-                                   for name, kind in REPORT_TOPICS.items()}
-        self.triggers = {name: self.create_client(Trigger, topic(name))
-                         for name in (GET_PLAN, UNDO, RESET)}
+        self.triggers = {name: self.client.service(name) for name in (GET_PLAN, UNDO, RESET)}
         self._set_parameters = self.create_client(SetParameters,
                                                   f'{planner}/set_parameters')
         self._get_parameters = self.create_client(GetParameters,
                                                   f'{planner}/get_parameters')
+
+    @property
+    def publishers_by_kind(self) -> dict:
+        """The client's report publishers (for tests that publish raw serialized data)."""
+        return self.client.publishers
 
     # recording -----------------------------------------------------------------------
     def _notify(self, change: Callable[[], None]) -> None:
@@ -180,15 +153,9 @@ class Probe(Node):
             change()
             self.changed.notify_all()
 
-    def _recorder(self, attribute: str, decode):
-        def record(msg) -> None:
-            value = msg if decode is None else decode(msg.data)
-            self._notify(lambda: setattr(self, attribute, value))
-        return record
-
-    def _on_feasible(self, msg: String) -> None:
+    def _on_feasible(self, doc: dict) -> None:
         def change() -> None:
-            self.feasible = json.loads(msg.data)
+            self.feasible = doc
             self.feasible_count += 1
         self._notify(change)
 
@@ -205,13 +172,10 @@ class Probe(Node):
         self.wait_for(lambda: (name, value) in self.parameter_changes[after:],
                       f'parameter {name} set to {value!r}')
 
-    def _on_event(self, msg: String) -> None:
-        self._notify(lambda: self.events.append(json.loads(msg.data)))
-
-    def _on_next(self, agent: str, msg: String) -> None:
+    def _on_next(self, agent: str, action: str) -> None:
         def change() -> None:
-            self.next_action[agent] = msg.data
-            self.next_action_history[agent].append(msg.data)
+            self.next_action[agent] = action
+            self.next_action_history[agent].append(action)
         self._notify(change)
 
     def wait_for(self, condition: Callable[[], bool], what: str,
@@ -223,28 +187,22 @@ class Probe(Node):
     def wait_connected(self) -> None:
         """Wait until the planner hears our reports and answers our services."""
         self.wait_for(lambda: all(p.get_subscription_count() > 0
-                                  for p in self.publishers_by_kind.values())
-                      and self.count_publishers(planner_topic(self.planner, EVENTS)) > 0
-                      and self.feasible is not None, 'the planner node')
+                                  for p in self.client.publishers.values())
+                      and self.client.hears_events() and self.feasible is not None,
+                      'the planner node')
         for client in (*self.triggers.values(), self._set_parameters):
             assert client.wait_for_service(timeout_sec=TIMEOUT), client.srv_name
 
     def send(self, kind: str, payload: str) -> None:
-        self.publishers_by_kind[kind].publish(String(data=payload))
+        """Publish a report's text, expecting no particular answer."""
+        self.client.send(kind, payload)
 
     def send_and_wait_event(self, kind: str, payload: str) -> dict:
-        """Send one single-item report and return the event the planner answered with (the
-        first after it from that topic that names the same item: the node's own events, a
-        graph switch or a failed journal, may come in between, and so may the late answers
-        to other clients' reports on the same topic)."""
-        before = len(self.events)
-        name = _reported_name(payload)
-        self.send(kind, payload)
-
-        names = None if name is None else (name, excerpt(payload))
-        self.wait_for(lambda: answers_to(self.events[before:], kind, names),
-                      f'the event for {payload!r}')
-        return answers_to(self.events[before:], kind, names)[0]
+        """Send one report and return the planner's answer to it (the client matches it by
+        topic and item: the node's own events, a graph switch or a failed journal, may come
+        in between, and so may the answers to other clients' reports on the same topic)."""
+        return answer_of(self.client.report(kind, payload), lambda: f'last feasible: '
+                         f'{self.feasible}')
 
     def call(self, service: str) -> Trigger.Response:
         response = self.triggers[service].call(Trigger.Request(), timeout_sec=TIMEOUT)
@@ -263,6 +221,17 @@ class Probe(Node):
                                              timeout_sec=TIMEOUT)
         assert response is not None, 'get_parameters did not answer'
         return parameter_value_to_python(response.values[0])
+
+
+def answer_of(report: Report, last: Callable[[], str], timeout: float = TIMEOUT) -> dict:
+    """The planner's answer to `report` (another thread spins its client); else fail the
+    test, saying what was awaited and last() (the state last seen)."""
+    try:
+        return report.future.result(timeout)
+    except concurrent.futures.TimeoutError:
+        report.future.cancel()
+        raise AssertionError(f'timed out after {timeout} s waiting for the event for '
+                             f'{report.text!r}; {last()}') from None
 
 
 def diagnostic_values(probe: Probe) -> dict[str, str]:
