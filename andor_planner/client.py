@@ -157,10 +157,6 @@ class Report:
         return all(want is None or event.get(key) == want
                    for key, want in (('graph', self.graph), ('agent', self.agent)))
 
-    def event(self, timeout: Optional[float] = None) -> dict:
-        """The answer, waiting for it (only where another thread spins the client)."""
-        return self.future.result(timeout)
-
 
 def make_report(kind: str, payload: Any) -> Report:
     """A `Report` of `kind` (node, hyperarc, failed, availability) carrying `payload`: a
@@ -547,12 +543,19 @@ class BlockingClient:
         return sorted(name[:-len(suffix)] for name in names if name.endswith(suffix)
                       and name[:-len(suffix)] + '/' + EVENTS in names)
 
-    def state(self, timeout: Optional[float] = None) -> tuple[dict, Optional[dict]]:
+    def state(self, revision: Optional[int] = None,
+              timeout: Optional[float] = None) -> tuple[dict, Optional[dict]]:
         """The planner's latest ``~/feasible`` and ``~/assignments`` (the latter None only
-        if it did not arrive in time)."""
+        if it did not arrive in time); with `revision`, once they are of that revision or
+        a later one (an answer's ``revision`` is that of the state it led to)."""
         client = self.client
-        if not self.spin_until(lambda: client.feasible is not None, timeout):
-            raise self.no_planner(f'nothing on {client.topic(FEASIBLE)}')
+
+        def arrived() -> bool:
+            return client.feasible is not None and (
+                revision is None or client.feasible.get('revision', -1) >= revision)
+        if not self.spin_until(arrived, timeout):
+            raise self.no_planner(f'nothing on {client.topic(FEASIBLE)}' if revision is None
+                                  else f'no revision {revision} on {client.topic(FEASIBLE)}')
         # Both are latched and published together; give the second the same time.
         self.spin_until(client.consistent, timeout)
         return client.feasible, client.assignments
