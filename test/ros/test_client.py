@@ -11,6 +11,7 @@ import pytest
 from rclpy.node import Node
 
 from andor_planner.client import make_report, PlannerChange, PlannerClient, PlannerGone
+from andor_planner.core.generate import write_table
 from andor_planner.core.outcomes import RejectionCode
 
 from reliability_harness import add_to, localhost_ros, PlannerProcess, ros_environment, \
@@ -42,9 +43,9 @@ def test_a_report_matches_its_own_items_answer_only():
         make_report('solved', {'name': 'Plate'})
 
 
-def _client(ros, name: str) -> PlannerClient:
+def _client(ros, name: str, **options) -> PlannerClient:
     node = Node(name, context=ros.context)
-    client = PlannerClient(node, PLANNER)
+    client = PlannerClient(node, PLANNER, **options)
     add_to(ros, node)
     return client
 
@@ -127,3 +128,27 @@ def test_the_client_says_when_the_planner_is_gone_and_when_a_new_run_replaced_it
             first.close()
             if second is not None:
                 second.close()
+
+
+def test_with_deltas_the_client_keeps_feasible_up_to_date_from_the_deltas(ros, tmp_path):
+    top = write_table(str(tmp_path / 'graph'), 6, hierarchical=True)
+    ros.planner(graph_file=top)
+    probe = ros.probe()
+    follower = _client(ros, 'delta_client', deltas=True)
+    probe.wait_for(lambda: follower.feasible is not None and follower.matched('node'),
+                   'the delta client')
+    for step in range(8):
+        offered = probe.feasible['feasible']
+        item = min(offered, key=lambda i: (i['cost'] is None, i['cost'] or 0,
+                                           i['kind'] != 'node'))
+        payload = {'name': item['name'], 'graph': item['graph']}
+        if item['kind'] == 'hyperarc':
+            payload['agent'] = item['agent']
+        answer = answer_of(follower.report(item['kind'], payload), str)
+        assert answer['accepted'], answer
+        probe.wait_for(lambda: probe.feasible['revision'] >= answer['revision']
+                       and follower.feasible['revision'] >= answer['revision'],
+                       f'revision {answer["revision"]} at both')
+        # Rebuilt from the deltas alone: the whole document is no longer read.
+        assert follower._feasible_sub is None, f'step {step}'
+        assert follower.feasible == probe.feasible, f'step {step}'
