@@ -460,7 +460,7 @@ class PlannerClient:
             self.on_presence(change)
 
     def destroy(self) -> None:
-        """Destroy the endpoints (the node stays the caller's)."""
+        """Stop watching the planner (the endpoints go with the node, which is the caller's)."""
         self.node.destroy_timer(self._timer)
 
 
