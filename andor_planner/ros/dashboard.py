@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 
 from ..web.picture import FOLDS, LAYOUTS
 from .interface import (ASSIGNMENTS, DEFAULT_PLANNER, EVENTS, EVENTS_QOS, FAILED_HYPERARCS,
-                        FEASIBLE, GET_PLAN, GRAPH_DOT, LATCHED_QOS, planner_topic,
+                        FEASIBLE, GET_PLAN, GRAPH, GRAPH_STATE, LATCHED_QOS, planner_topic,
                         REPORT_QOS, RESET, SOLVED_HYPERARCS, SOLVED_NODES, UNDO)
 from .planner_node import ignore_late_interrupts, spin_until_shutdown
 
@@ -107,7 +107,8 @@ class DashboardNode(Node):
     fold_inactive, max_picture_items.
 
     Subscriptions (std_msgs/String): <planner>/feasible, <planner>/assignments,
-    <planner>/graph_dot (latched: reliable, transient_local, depth 1), <planner>/events
+    <planner>/graph, <planner>/graph_state (latched: reliable, transient_local, depth 1;
+    the picture is drawn from these two), <planner>/events
     (reliable, volatile). Publishers: <planner>/solved_nodes, <planner>/solved_hyperarcs,
     <planner>/failed_hyperarcs (the planner's report QoS). Clients: <planner>/get_plan
     (after every new revision), <planner>/undo, <planner>/reset.
@@ -124,7 +125,8 @@ class DashboardNode(Node):
         self._feasible: Optional[dict] = None
         self._assignments: Optional[dict] = None
         self._plan: Optional[dict] = None
-        self._dot: Optional[str] = None
+        self._graph: Optional[dict] = None
+        self._graph_state: Optional[dict] = None
         self._events: deque[dict] = deque(maxlen=EVENTS_KEPT)
         self._connected = False
         self._events_connected = False
@@ -166,7 +168,9 @@ class DashboardNode(Node):
                                        f'{err}') from None
         self.create_subscription(String, topic(ASSIGNMENTS), self._on_assignments,
                                  LATCHED_QOS)
-        self.create_subscription(String, topic(GRAPH_DOT), self._on_dot, LATCHED_QOS)
+        self.create_subscription(String, topic(GRAPH), self._on_graph, LATCHED_QOS)
+        self.create_subscription(String, topic(GRAPH_STATE), self._on_graph_state,
+                                 LATCHED_QOS)
         self.create_subscription(String, topic(EVENTS), self._on_event, EVENTS_QOS)
         self._report_pubs = {kind: self.create_publisher(String, topic(name), REPORT_QOS)
                              for kind, name in REPORT_TOPIC.items()}
@@ -219,10 +223,19 @@ class DashboardNode(Node):
                 self._assignments = doc
             self._changed()
 
-    def _on_dot(self, msg: String) -> None:
-        with self._lock:
-            self._dot = msg.data
-        self._changed()
+    def _on_graph(self, msg: String) -> None:
+        doc = self._decode(msg, GRAPH)
+        if doc is not None:
+            with self._lock:
+                self._graph = doc
+            self._changed()
+
+    def _on_graph_state(self, msg: String) -> None:
+        doc = self._decode(msg, GRAPH_STATE)
+        if doc is not None:
+            with self._lock:
+                self._graph_state = doc
+            self._changed()
 
     def _on_event(self, msg: String) -> None:
         event = self._decode(msg, EVENTS)
@@ -297,7 +310,7 @@ class DashboardNode(Node):
                     'failures_supported': self._failures_supported,
                     'feasible': self._feasible, 'assignments': self._assignments,
                     'plan': self._plan, 'events': list(self._events)[-100:],
-                    'dot': self._dot}
+                    'graph': self._graph, 'graph_state': self._graph_state}
 
     def report(self, kind: str, item: dict) -> Future:
         """Publish one report item; the future gets the planner's event for it."""

@@ -26,6 +26,11 @@ ASSIGNMENTS = 'assignments'
 #: What changed in ~/feasible since the document before (andor_planner/feasible_delta/1).
 FEASIBLE_DELTA = 'feasible_delta'
 GRAPH_DOT = 'graph_dot'
+#: The task's structure, once per loaded graph (andor_planner/graph/1, core/graph_document.py),
+#: and the state of each of its items (andor_planner/graph_state/1, only for a subscriber):
+#: what a picture is drawn from, where ~/graph_dot is DOT text for DOT tools.
+GRAPH = 'graph'
+GRAPH_STATE = 'graph_state'
 NEXT_ACTION = 'next_action'          # per agent: <agent>/next_action
 # Answers out (std_msgs/String JSON, one per report item, undo and reset).
 EVENTS = 'events'

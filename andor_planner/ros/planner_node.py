@@ -47,9 +47,9 @@ from .diagnostics import planner_status, ReportCounts
 from .graph_switch import GraphSwitch, SwitchRequest
 from .interface import (ANSWER_PATIENCE, ANSWER_WINDOW, ASSIGNMENTS, DELTA_QOS, DIAGNOSTICS,
                         DIAGNOSTICS_QOS, EVENTS, EVENTS_QOS, FEASIBLE, FEASIBLE_DELTA,
-                        GET_PLAN, GRAPH_DOT, LATCHED_QOS, next_action_topic, NODE_NAME,
-                        private, REPORT_QUEUE_DEPTH, REPORT_SUBSCRIPTION_QOS, REPORT_TOPICS,
-                        RESET, UNDO)
+                        GET_PLAN, GRAPH, GRAPH_DOT, GRAPH_STATE, LATCHED_QOS,
+                        next_action_topic, NODE_NAME, private, REPORT_QUEUE_DEPTH,
+                        REPORT_SUBSCRIPTION_QOS, REPORT_TOPICS, RESET, UNDO)
 from .parameters import (load_agent_config, load_task_graph, LoadedGraph, PARAMETERS,
                          PlannerConfigError)
 from .process import (defer_unused_imports, EXIT_USAGE, ignore_late_interrupts, init_ros,
@@ -275,7 +275,10 @@ class PlannerNode(Node):
             {FEASIBLE: self._latched_publisher(FEASIBLE),
              FEASIBLE_DELTA: self._publisher(String, FEASIBLE_DELTA, DELTA_QOS),
              ASSIGNMENTS: self._latched_publisher(ASSIGNMENTS),
-             # The DOT is built only for a subscriber: the publisher says when one appears.
+             GRAPH: self._latched_publisher(GRAPH),
+             # The picture is built only for a subscriber: the publisher says when one appears.
+             GRAPH_STATE: self._publisher(String, GRAPH_STATE, LATCHED_QOS, matched=lambda
+                                          info: self._state.on_dot_matched(info)),
              GRAPH_DOT: self._publisher(String, GRAPH_DOT, LATCHED_QOS, matched=lambda
                                         info: self._state.on_dot_matched(info))},
             {agent: self._latched_publisher(next_action_topic(agent))

@@ -1,10 +1,11 @@
 """What the node publishes of the planner's state, and when.
 
 The latched outputs (``~/feasible`` with its delta, ``~/assignments``, each agent's
-``~/<agent>/next_action``) and the picture (``~/graph_dot``), each paced by a `Coalescer`;
-the plan summary ``~/feasible`` shows (exact after every change on a graph up to
-PROGRESS_EXACT_ITEMS items, at most every progress_period seconds above); the DOT built only
-for a subscriber, and less often when it is expensive.
+``~/<agent>/next_action``) and the picture (``~/graph_state`` and ``~/graph_dot``), each
+paced by a `Coalescer`; the task's structure (``~/graph``), once per loaded graph; the plan
+summary ``~/feasible`` shows (exact after every change on a graph up to
+PROGRESS_EXACT_ITEMS items, at most every progress_period seconds above); the picture built
+only for a subscriber, and less often when it is expensive.
 
 Everything here runs under the node's session lock (the report worker, the services, the
 parameter callbacks), except `on_dot_matched`, an executor callback that only sets a flag
@@ -21,27 +22,28 @@ from std_msgs.msg import String
 from ..core.documents import assignments_document, dumps, plan_summary, scoped_name
 from ..core.dot import to_dot
 from ..core.feasible_delta import FeasibleWriter
+from ..core.graph_document import graph_document, graph_state_document
 from ..core.planner import Planner
 from .coalescer import Coalescer
-from .interface import ASSIGNMENTS, FEASIBLE, FEASIBLE_DELTA, GRAPH_DOT
+from .interface import ASSIGNMENTS, FEASIBLE, FEASIBLE_DELTA, GRAPH, GRAPH_DOT, GRAPH_STATE
 
 #: Graphs up to this many nodes and hyper-arcs get the plan behind ~/feasible's progress
 #: after every change (it takes well under a millisecond there); bigger ones at most every
 #: progress_period seconds.
 PROGRESS_EXACT_ITEMS = 2000
-#: Building the DOT may take at most this share of the node's time: on a big graph (an
-#: 11 MB picture at 10 000 legs) it goes out less often than dot_period.
+#: Building the picture (DOT, graph state) may take at most this share of the node's time:
+#: on a big graph (an 11 MB DOT at 10 000 legs) it goes out less often than dot_period.
 DOT_TIME_SHARE = 0.1
-#: Seconds between two looks for a ~/graph_dot subscriber while a picture is owed (the
-#: publisher's matched event says so at once; this is in case it never comes).
+#: Seconds between two looks for a picture subscriber while a picture is owed (the
+#: publishers' matched events say so at once; this is in case they never come).
 DOT_RECHECK_PERIOD = 1.0
 
 
 class StateOutput:
     """The node's state publications: what is due, what changed, what nobody reads.
 
-    `publishers` maps the topic names FEASIBLE, FEASIBLE_DELTA, ASSIGNMENTS and GRAPH_DOT
-    to the node's publishers, `next_action` each agent to its own.
+    `publishers` maps the topic names FEASIBLE, FEASIBLE_DELTA, ASSIGNMENTS, GRAPH,
+    GRAPH_STATE and GRAPH_DOT to the node's publishers, `next_action` each agent to its own.
     `planner()` gives the session's current planner (a graph switch replaces it);
     `dot_enabled()` the publish_dot parameter; `wake()` wakes the report worker, which
     sleeps until `due_in()` and then calls `publish_due()`.
@@ -55,13 +57,24 @@ class StateOutput:
         self._feasible_pub = publishers[FEASIBLE]
         self._delta_pub = publishers[FEASIBLE_DELTA]
         self._assignments_pub = publishers[ASSIGNMENTS]
-        self._dot_pub = publishers[GRAPH_DOT]
+        self._graph_pub = publishers[GRAPH]
+        # The picture's topics, each with its builder and whether it is on: the state for
+        # the structure in ~/graph always, the DOT while publish_dot is.
+        self._pictures = ((GRAPH_STATE, publishers[GRAPH_STATE],
+                           lambda planner: dumps(graph_state_document(planner)),
+                           lambda: True),
+                          (GRAPH_DOT, publishers[GRAPH_DOT], to_dot, dot_enabled))
         self._next_action_pubs = next_action
         self._dot_enabled = dot_enabled
         self._wake = wake
         self._next_action: dict[str, Optional[str]] = dict.fromkeys(next_action)
         self._published_revision: Optional[int] = None
-        self._dot_revision: Optional[int] = None
+        # The revision each picture topic last had, and what ~/graph was last built from.
+        self._picture_revision: dict[str, Optional[int]] = dict.fromkeys(
+            topic for topic, *_ in self._pictures)
+        self._graph_of: Optional[tuple] = None
+        #: Seconds and bytes of the last ~/graph document (built once per loaded graph).
+        self.graph_figures: Optional[tuple[float, int]] = None
         # The feasible documents of the current run, item by item, and their deltas.
         self._writer: Optional[FeasibleWriter] = None
         self._delta_follows = False         # the last document's delta was published
@@ -69,7 +82,7 @@ class StateOutput:
         self._summary: Optional[tuple[Planner, int, dict, float]] = None
         self._published_summary: Optional[dict] = None
         self._dot_owed = False              # a state change whose DOT nobody took yet
-        self.dot_wanted = False             # a ~/graph_dot subscriber appeared
+        self.dot_wanted = False             # a picture subscriber appeared
         self._dot_recheck_at = 0.0
         self._dot_period = dot_period
         self.progress_period = progress_period
@@ -99,7 +112,8 @@ class StateOutput:
         `force` (everything, even what seems unchanged) or `now`, else through the
         coalescers (the worker is woken for what they hold back)."""
         if force:
-            self._published_revision = self._dot_revision = None
+            self._published_revision = None
+            self._picture_revision = dict.fromkeys(self._picture_revision)
             self._next_action = dict.fromkeys(self._next_action)
         if self._planner().revision == self._published_revision:
             return
@@ -137,6 +151,7 @@ class StateOutput:
         if not new_state and summary == self._published_summary:
             return
         self._published_revision, self._published_summary = planner.revision, summary
+        self._publish_graph(planner)
         if self._writer is None or self._writer.planner is not planner:
             self._writer = FeasibleWriter(planner)
             self._delta_follows = False
@@ -150,6 +165,19 @@ class StateOutput:
             self._delta_follows = True
         else:
             self._delta_follows = False
+
+    def _publish_graph(self, planner: Planner) -> None:
+        """~/graph, when the planner is on another graph (or other agents) than the one
+        last published: at start-up, after a graph switch; a reset keeps the structure."""
+        source = (planner.graph, planner.arc_agent)
+        if self._graph_of is not None and all(
+                a is b for a, b in zip(source, self._graph_of)):
+            return
+        self._graph_of = source
+        started = time.monotonic()
+        text = dumps(graph_document(planner))
+        self.graph_figures = (time.monotonic() - started, len(text.encode()))
+        self._graph_pub.publish(String(data=text))
 
     def _publish_assignments(self, planner: Planner) -> None:
         assignments = planner.assignments()
@@ -199,25 +227,28 @@ class StateOutput:
 
     # -- the picture ------------------------------------------------------------------------
     def publish_dot(self) -> None:
-        """~/graph_dot now, if it is enabled, the state changed and someone subscribes;
-        else owed until someone does."""
+        """The picture now (~/graph_state, and ~/graph_dot if publish_dot is on), where the
+        state changed and someone subscribes; else owed until someone does."""
         planner = self._planner()
-        if not self._dot_enabled() or planner.revision == self._dot_revision:
-            self._dot_owed = False
-            return
-        if self._dot_pub.get_subscription_count() == 0:
-            self._dot_owed = True       # built when someone subscribes (see _offer_dot)
-            return
-        self._dot_owed = False
-        self._dot_revision = planner.revision
-        started = time.monotonic()
-        self._dot_pub.publish(String(data=to_dot(planner)))
-        # The next one waits at least DOT_TIME_SHARE's inverse times as long as this took.
-        self._dot_out.period = max(self._dot_period,
-                                   (time.monotonic() - started) / DOT_TIME_SHARE)
+        owed, started, built = False, time.monotonic(), False
+        for topic, publisher, build, enabled in self._pictures:
+            if not enabled() or planner.revision == self._picture_revision[topic]:
+                continue
+            if publisher.get_subscription_count() == 0:
+                owed = True             # built when someone subscribes (see _offer_dot)
+                continue
+            self._picture_revision[topic] = planner.revision
+            publisher.publish(String(data=build(planner)))
+            built = True
+        self._dot_owed = owed
+        if built:
+            # The next one waits at least DOT_TIME_SHARE's inverse times as long as this took.
+            self._dot_out.period = max(self._dot_period,
+                                       (time.monotonic() - started) / DOT_TIME_SHARE)
 
     def on_dot_matched(self, info) -> None:
-        """Executor callback: a ~/graph_dot subscriber appeared (or left)."""
+        """Executor callback: a picture subscriber (~/graph_state, ~/graph_dot) appeared (or
+        left)."""
         if info.current_count_change > 0:
             self.dot_wanted = True
             self._wake()
@@ -228,5 +259,6 @@ class StateOutput:
         wanted, self.dot_wanted = self.dot_wanted, False
         if self._dot_owed and (wanted or time.monotonic() >= self._dot_recheck_at):
             self._dot_recheck_at = time.monotonic() + DOT_RECHECK_PERIOD
-            if self._dot_pub.get_subscription_count() > 0:
+            if any(publisher.get_subscription_count() > 0
+                   for _topic, publisher, _build, _enabled in self._pictures):
                 self._dot_out.changed()

@@ -54,8 +54,9 @@ class PlannerLink(Protocol):
 
     def snapshot(self) -> dict:
         """The planner's latest documents: planner, connected, events_connected,
-        failures_supported, feasible, assignments, plan, events (oldest first) and dot
-        (text or None)."""
+        failures_supported, feasible, assignments, plan, events (oldest first), and what
+        the picture is drawn from: graph (~/graph) and graph_state (~/graph_state), each a
+        parsed JSON object or None."""
 
     def report(self, kind: str, item: dict) -> 'Future[dict]':
         """Send one report; the future gets the planner's event. Raises PlannerUnavailable."""
@@ -148,7 +149,9 @@ class DashboardServer:
                                         daemon=True)
         self._state_due = False
         self._picture: Optional[Picture] = None
-        self._picture_dot: Optional[str] = None
+        # The (graph, graph_state) documents the picture was drawn from (by identity: the
+        # node keeps each document it received until a newer one comes).
+        self._picture_source: Optional[tuple] = None
         self._drawing = False
 
     # ------------------------------------------------------------------------------------
@@ -240,23 +243,32 @@ class DashboardServer:
         snapshot = self.link.snapshot()
         message = json.dumps({'type': 'state', 'state': self._state_json(snapshot)})
         self._send_all(message)
-        dot = snapshot.get('dot')
-        if dot is not None and dot != self._picture_dot and not self._drawing:
+        if self._new_picture_source(snapshot) is not None and not self._drawing:
             self._drawing = True
-            self._loop.create_task(self._redraw(dot))
+            self._loop.create_task(self._redraw())
 
-    async def _redraw(self, dot: str) -> None:
-        """Lay out the latest DOT in a worker thread (Graphviz takes a while on big graphs);
-        a newer DOT that came in meanwhile is drawn next, older ones never."""
+    def _new_picture_source(self, snapshot: dict) -> Optional[tuple]:
+        """The structure and state to draw, when both are there and not drawn yet."""
+        source = (snapshot.get('graph'), snapshot.get('graph_state'))
+        if source[0] is None or source[1] is None:
+            return None
+        drawn = self._picture_source
+        if drawn is not None and drawn[0] is source[0] and drawn[1] is source[1]:
+            return None
+        return source
+
+    async def _redraw(self) -> None:
+        """Lay out the latest documents in a worker thread (Graphviz takes a while on big
+        graphs); newer ones that came in meanwhile are drawn next, older ones never."""
         try:
-            while dot is not None and dot != self._picture_dot:
+            while (source := self._new_picture_source(self.link.snapshot())) is not None:
                 picture = await self._loop.run_in_executor(
-                    None, draw, dot, self.layout, self.max_picture_items, self.fold_inactive)
+                    None, draw, *source, self.layout, self.max_picture_items,
+                    self.fold_inactive)
                 if self._picture is None or picture.layout != self._picture.layout:
                     self._log(f'picture: {picture.note}')
-                self._picture, self._picture_dot = picture, dot
+                self._picture, self._picture_source = picture, source
                 self._send_all(json.dumps({'type': 'picture', 'picture': picture.as_json()}))
-                dot = self.link.snapshot().get('dot')
         finally:
             self._drawing = False
 
@@ -274,7 +286,7 @@ class DashboardServer:
             self._sockets.discard(ws)
 
     def _state_json(self, snapshot: dict) -> dict:
-        state = {k: v for k, v in snapshot.items() if k != 'dot'}
+        state = {k: v for k, v in snapshot.items() if k not in ('graph', 'graph_state')}
         state['token_required'] = bool(self.token)
         state['layout'] = None if self._picture is None else self._picture.layout
         state['sent_at'] = time.time()
@@ -317,8 +329,8 @@ class DashboardServer:
 
     async def _get_picture(self, request: web.Request) -> web.Response:
         if self._picture is None:
-            raise RequestError(503, 'no picture yet: the planner has not published '
-                               'graph_dot (is publish_dot on?)')
+            raise RequestError(503, 'no picture yet: the planner has not published its '
+                               'graph and graph_state')
         return web.json_response(self._picture.as_json())
 
     async def _websocket(self, request: web.Request) -> web.WebSocketResponse:
