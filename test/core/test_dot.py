@@ -2,8 +2,8 @@
 
 The picture is checked through the SVG that ``dot -Tsvg`` makes of it: the lines of every
 label are separate text lines (no literal ``\\n``), colours and the legend are there, and
-each item's group carries its id and state class. `read_dot` must give back exactly the
-states the planner has.
+each item's group carries its id and state class. (Nothing reads the DOT back: the
+dashboard draws from ~/graph and ~/graph_state, test_graph_document.py.)
 """
 from __future__ import annotations
 
@@ -14,10 +14,9 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from andor_planner.core.dot import fold_inactive, read_dot, STATE_COLOURS, to_dot
-from andor_planner.core.generate import write_table
+from andor_planner.core.dot import STATE_COLOURS, to_dot
 from andor_planner.core.graph import load_graph
-from andor_planner.core.planner import FEASIBLE, HYPERARC, NODE, Planner, SOLVED
+from andor_planner.core.planner import HYPERARC, NODE, Planner
 
 from planner_snapshots import write_file
 
@@ -113,86 +112,6 @@ def test_names_with_quotes_and_backslashes_are_drawn_as_written(tmp_path):
     assert texts(drawn['node:Odd:r"oot']) == ['r"oot']
     assert texts(drawn['node:Odd:a\\b']) == ['a\\b']
     assert texts(drawn['hyperarc:Odd:h"1\\n'])[0] == 'h"1\\n'
-    names = {item.name for inst in read_dot(to_dot(planner)) for item in inst.items}
-    assert names == {'r"oot', 'a\\b', 'h"1\\n'}
-
-
-def _planner_states(planner: Planner) -> dict[tuple[str, str, str], str]:
-    g = planner.graph
-    offered_nodes = set(planner.feasible_node_ids())
-    offered_arcs = set(planner.feasible_arc_ids())
-    states = {}
-    for node in g.nodes:
-        scope = g.instances[node.instance].scope
-        states[NODE, scope, node.name] = (
-            'consumed' if planner.consumer(node.id) is not None else
-            'solved' if planner.node_status(node.id) == SOLVED else
-            'feasible' if planner.node_status(node.id) == FEASIBLE and node.id in offered_nodes
-            else 'open')
-    for arc in g.arcs:
-        scope = g.instances[arc.instance].scope
-        states[HYPERARC, scope, arc.name] = (
-            'solved' if planner.arc_solved(arc.id) else
-            'feasible' if arc.id in offered_arcs else 'open')
-    return states
-
-
-@pytest.mark.parametrize('hierarchical', [False, True])
-def test_read_dot_gives_back_every_item_state_agent_and_cost(tmp_path, hierarchical):
-    top = write_table(str(tmp_path), 3, hierarchical)
-    planner = Planner(load_graph(top))
-    for _ in range(7):
-        item, _cost = min(planner.feasible(), key=lambda pair: (pair[1] is None, pair[1]))
-        assert planner.report(item.kind, item.name, item.scope).accepted
-        drawn = read_dot(to_dot(planner))
-        g = planner.graph
-        assert [(i.scope, i.active) for i in drawn] == [
-            (inst.scope, planner.instance_active(inst.id)) for inst in g.instances]
-        items = {(it.kind, it.scope, it.name): it for inst in drawn for it in inst.items}
-        assert {key: it.state for key, it in items.items()} == _planner_states(planner)
-        for arc in g.arcs:
-            it = items[HYPERARC, g.instances[arc.instance].scope, arc.name]
-            cost = planner.arc_cost(arc.id)
-            assert it.agent == planner.arc_agent[arc.id]
-            assert it.cost == (None if cost is None else f'{float(cost):g}')
-            assert it.parent == g.nodes[arc.parent].name
-            assert it.children == [g.nodes[c].name for c in arc.children]
-            assert it.lower == (None if arc.lower is None else g.instances[arc.lower].scope)
-
-
-def test_read_dot_refuses_text_it_did_not_write():
-    with pytest.raises(ValueError, match='not a DOT text written by andor_planner'):
-        read_dot('digraph x { a -> b; }')
-
-
-def test_fold_inactive_leaves_out_the_inactive_lower_graphs(tmp_path):
-    top = write_table(str(tmp_path), 3, hierarchical=True)
-    planner = Planner(load_graph(top))
-    lower = [i.scope for i in planner.graph.instances[1:]]
-
-    def drawn_scopes(text: str) -> set[str]:
-        """The scope of every cluster and item in the SVG Graphviz makes of the text."""
-        scopes = set()
-        for key in groups(render_svg(text)):
-            if not key.startswith(('graph:', 'node:', 'hyperarc:')):
-                continue
-            kind, _, rest = key.partition(':')
-            scopes.add(rest if kind == 'graph' else rest.rpartition(':')[0])
-        return scopes
-
-    text, folded = fold_inactive(to_dot(planner))
-    assert folded == 3 and drawn_scopes(text) == {'TableAssembly'}
-    assert 'legend' in groups(render_svg(text))
-    assert 'refines' not in text          # the edges to the folded graphs went with them
-
-    # Once leg 1's lower graph is active, it is drawn, with its edges; the others are not.
-    while not planner.instance_active(1):
-        item, _ = min(planner.feasible(), key=lambda pair: (pair[1], pair[0].kind != 'node'))
-        assert planner.report(item.kind, item.name, item.scope).accepted
-    text, folded = fold_inactive(to_dot(planner))
-    assert folded == 2 and drawn_scopes(text) == {'TableAssembly', lower[0]}
-    assert text.count('refines') == 1
-    assert read_dot(text)[1].items == read_dot(to_dot(planner))[1].items
 
 
 def test_blocked_arcs_and_absent_agents_are_drawn_as_such():
