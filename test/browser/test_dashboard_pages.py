@@ -361,3 +361,42 @@ def test_screenshot_of_a_20_leg_hierarchical_table(cell, artefacts, tmp_path):
                 f'hyperarc:{robot["graph"]}:{robot["name"]}')
             driver.find_element(BY_ID, 'zoom-fit').click()
             save_screenshot(driver, 'dashboard_table20_overview.png', artefacts)
+
+
+#: Names a graph file may hold that would be markup, or a DOT attribute, if not escaped.
+CRAFTED_NODES = ('<img/src=x/onerror=window.owned=1>', '<b>bold</b>')
+CRAFTED_ARC = 'x"];z[URL="javascript_alert(3)"'
+
+
+@pytest.mark.parametrize('layout', ['graphviz', 'structured'])
+def test_a_crafted_name_is_drawn_as_text(cell, tmp_path, artefacts, layout):
+    graph = tmp_path / 'Odd.txt'
+    graph.write_text(f'Odd 3 r"oot\nr"oot 0\n{CRAFTED_NODES[0]} 1\n{CRAFTED_NODES[1]} 1\n'
+                     f'{CRAFTED_ARC} 2 r"oot 1 -\n{CRAFTED_NODES[0]}\n{CRAFTED_NODES[1]}\n')
+    if layout == 'graphviz' and not graphviz_expected():
+        pytest.skip('Graphviz is not installed')
+    start(cell, f'graph_file:={graph}', dashboard=(f'layout:={layout}',))
+    with chromium() as driver:
+        open_page(driver, cell)
+        wait_picture(driver, layout)
+        # Nothing from a name became an element, a link or a script in the picture.
+        made = driver.execute_script(
+            "const p = document.getElementById('picture');"
+            "return [p.querySelectorAll('img, b, script, a, [href], [onerror]').length, "
+            'window.owned === undefined];')
+        assert made == [0, True]
+        if layout == 'graphviz':
+            for name in (*CRAFTED_NODES, 'r"oot'):
+                assert driver.execute_script(
+                    'const g = document.getElementById(arguments[0]);'
+                    "return g ? g.querySelector('text').textContent : null;",
+                    f'node:Odd:{name}') == name
+            assert driver.execute_script(
+                'return document.getElementById(arguments[0]).querySelector("text")'
+                '.textContent;', f'hyperarc:Odd:{CRAFTED_ARC}') == CRAFTED_ARC
+        else:
+            names = driver.execute_script(
+                "return [...document.querySelectorAll('#picture li[data-key] .name')]"
+                '.map(e => e.textContent);')
+            assert set(names) == {'r"oot (root)', *CRAFTED_NODES, CRAFTED_ARC}, names
+        save_screenshot(driver, f'dashboard_crafted_{layout}.png', artefacts)
