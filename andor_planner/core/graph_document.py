@@ -51,26 +51,31 @@ ARC_STATES = {'s': 'solved', 'f': 'feasible', 'b': 'blocked', 'o': 'open'}
 def graph_document(planner: PlannerView) -> dict:
     """The structure of the planner's loaded hierarchy (``andor_planner/graph/1``)."""
     g = planner.graph
-    node_names = [node.name for node in g.nodes]
-    # An instance's nodes are a range of ids: an arc's ends are numbered from its start.
     arc_agent = planner.arc_agent
+    costs: dict = {}        # the file's cost -> its JSON value (a graph has few distinct)
     instances = []
     for inst in g.instances:
         leaves = set(inst.leaves)
         nodes = []
-        for n in inst.nodes:
-            record: dict = {'name': node_names[n]}
-            if n == inst.root:
+        for node in g.nodes[inst.nodes.start:inst.nodes.stop]:
+            record: dict = {'name': node.name}
+            if node.id == inst.root:
                 record['root'] = True
-            if n in leaves:
+            if node.id in leaves:
                 record['leaf'] = True
             nodes.append(record)
+        # An instance's nodes are a range of ids: an arc's ends are numbered from its start.
         first = inst.nodes.start
-        arcs = [{'name': arc.name, 'parent': arc.parent - first,
-                 'children': [c - first for c in arc.children],
-                 'agent': arc_agent[arc.id], 'cost': cost_json(arc.cost),
-                 'refinement': None if arc.lower is None else g.instances[arc.lower].scope}
-                for arc in (g.arcs[a] for a in inst.arcs)]
+        arcs = []
+        for arc in g.arcs[inst.arcs.start:inst.arcs.stop]:
+            cost = costs.get(arc.cost, costs)
+            if cost is costs:
+                cost = costs[arc.cost] = cost_json(arc.cost)
+            arcs.append({'name': arc.name, 'parent': arc.parent - first,
+                         'children': [c - first for c in arc.children],
+                         'agent': arc_agent[arc.id], 'cost': cost,
+                         'refinement': None if arc.lower is None
+                         else g.instances[arc.lower].scope})
         upper = None
         if inst.upper_arc is not None:
             arc = g.arcs[inst.upper_arc]

@@ -40,7 +40,7 @@ def test_api_state_holds_the_planners_latest_documents(cell):
     assert state['plan']['schema'] == 'andor_planner/plan/1'
     assert state['plan']['revision'] == state['feasible']['revision']
     assert state['plan']['remaining_cost'] == 4 and len(state['plan']['steps']) == 13
-    # The picture comes after the state: ~/graph_dot once the dashboard subscribed, then
+    # The picture comes after the state: ~/graph_state once the dashboard subscribed, then
     # its layout (503 until then, saying so).
     picture = wait_until(lambda: picture_if_drawn(cell.url), 'the picture')
     assert picture['layout'] in ('graphviz', 'structured')
