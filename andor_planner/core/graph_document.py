@@ -3,19 +3,22 @@
 
 ``andor_planner/graph/1`` holds what is fixed for one loaded graph: the hierarchy of
 instances (each with its scope and the arc of the instance above that it refines), their
-nodes (``root``/``leaf`` present, true, on the instance's root and leaves) and hyper-arcs
-(parent, children, agent, the file's cost, and ``refinement``: the scope of the lower
-instance that refines it, or null). It is built once per load. Nodes and arcs are numbered
-in document order across the instances (instance 0's nodes first), and
-``andor_planner/graph_state/1`` says per number what state each is in now, as one letter
-each, so a state document of a big graph stays small.
+nodes (names; ``root`` and ``leaves`` number them in the instance's ``nodes``) and
+hyper-arcs (``parent`` and ``children`` numbered the same way, agent, the file's cost, and
+``refinement``: the scope of the lower instance that refines it, or null). It is built once
+per load. Across the instances, nodes and arcs are numbered in document order (instance
+0's first), and ``andor_planner/graph_state/1`` says per number what state each is in now,
+as one letter each, so a state document of a big graph stays small.
 
     {"schema": "andor_planner/graph/1", "graph": "TableAssembly", "content_hash": "...",
      "agents": ["human", "robot"], "human": "human",
      "instances": [{"scope": "TableAssembly", "name": "TableAssembly", "depth": 0,
                     "upper": null,
-                    "nodes": [{"name": "Table_FinalPose", "root": true}, ...],
-                    "arcs": [{"name": "h1", "parent": "...", "children": ["...", "..."],
+                    "nodes": ["Plate_initialPose", "Plate_assemblyPose", ...],
+                    "root": 6, "leaves": [0, 2, 3],
+                    "arcs": [{"name": "h0", "parent": 1, "children": [0],
+                              "agent": "robot", "cost": 1, "refinement": null},
+                             {"name": "h1", "parent": 4, "children": [2, 1],
                               "agent": "robot", "cost": 1,
                               "refinement": "TableAssembly:h1:ConnectLegPlate"}, ...]},
                    {"scope": "TableAssembly:h1:ConnectLegPlate", ...,
@@ -55,17 +58,9 @@ def graph_document(planner: PlannerView) -> dict:
     costs: dict = {}        # the file's cost -> its JSON value (a graph has few distinct)
     instances = []
     for inst in g.instances:
-        leaves = set(inst.leaves)
-        nodes = []
-        for node in g.nodes[inst.nodes.start:inst.nodes.stop]:
-            record: dict = {'name': node.name}
-            if node.id == inst.root:
-                record['root'] = True
-            if node.id in leaves:
-                record['leaf'] = True
-            nodes.append(record)
-        # An instance's nodes are a range of ids: an arc's ends are numbered from its start.
+        # An instance's nodes are a range of ids: they are numbered from its start.
         first = inst.nodes.start
+        nodes = [node.name for node in g.nodes[first:inst.nodes.stop]]
         arcs = []
         for arc in g.arcs[inst.arcs.start:inst.arcs.stop]:
             cost = costs.get(arc.cost, costs)
@@ -81,7 +76,8 @@ def graph_document(planner: PlannerView) -> dict:
             arc = g.arcs[inst.upper_arc]
             upper = {'graph': g.instances[arc.instance].scope, 'arc': arc.name}
         instances.append({'scope': inst.scope, 'name': inst.name, 'depth': inst.depth,
-                          'upper': upper, 'nodes': nodes, 'arcs': arcs})
+                          'upper': upper, 'nodes': nodes, 'root': inst.root - first,
+                          'leaves': [n - first for n in inst.leaves], 'arcs': arcs})
     return {'schema': SCHEMA_GRAPH, 'graph': g.top.scope, 'content_hash': g.content_hash,
             'agents': list(planner.agents.agents), 'human': planner.agents.human,
             'instances': instances}

@@ -128,15 +128,14 @@ def read_documents(graph: Any, state: Any) -> list[DrawnInstance]:
         if not isinstance(inst, dict):
             raise DocumentError('an instance is not an object')
         drawn = DrawnInstance(_text(inst.get('scope'), 'a scope'), i not in inactive)
-        nodes = _list(inst.get('nodes'), 'the nodes')
-        names = []
-        for node in nodes:
-            if not isinstance(node, dict) or node_no >= len(node_letters):
-                raise DocumentError('the node states do not match the nodes')
-            names.append(_text(node.get('name'), 'a node name'))
-            drawn.items.append(DrawnItem('node', drawn.scope, names[-1],
+        names = [_text(name, 'a node name') for name in _list(inst.get('nodes'), 'the nodes')]
+        root = _number(inst.get('root'), len(names), 'a root')
+        if node_no + len(names) > len(node_letters):
+            raise DocumentError('the node states do not match the nodes')
+        for n, name in enumerate(names):
+            drawn.items.append(DrawnItem('node', drawn.scope, name,
                                          NODE_STATES.get(node_letters[node_no], 'open'),
-                                         root=node.get('root') is True))
+                                         root=n == root))
             node_no += 1
         for arc in _list(inst.get('arcs'), 'the arcs'):
             if not isinstance(arc, dict) or arc_no >= min(len(arc_letters), len(costs)):

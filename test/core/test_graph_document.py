@@ -59,9 +59,9 @@ def test_the_shipped_example_as_a_graph_document():
         (LEG1, {'graph': 'TableAssembly', 'arc': 'h1'}, 1),
         (LEG2, {'graph': 'TableAssembly', 'arc': 'h2'}, 1)]
     top, leg1 = doc['instances'][0], doc['instances'][1]
-    names = [n['name'] for n in top['nodes']]
-    assert [n['name'] for n in top['nodes'] if n.get('root')] == ['Table_FinalPose']
-    assert {n['name'] for n in top['nodes'] if n.get('leaf')} == {
+    names = top['nodes']
+    assert names[top['root']] == 'Table_FinalPose'
+    assert {names[n] for n in top['leaves']} == {
         'Plate_initialPose', 'Leg1_initialPose', 'Leg2_initialPose'}
     arcs = {a['name']: a for a in top['arcs']}
     # An arc's ends are numbers into its own instance's nodes.
@@ -72,7 +72,7 @@ def test_the_shipped_example_as_a_graph_document():
     assert arcs['h1']['refinement'] == LEG1 and arcs['h2']['refinement'] == LEG2
     leg1_arcs = {a['name']: a for a in leg1['arcs']}
     assert leg1_arcs['h5_human']['agent'] == 'human'
-    assert [n['name'] for n in leg1['nodes'] if n.get('root')] == ['Leg_Plate_Connected']
+    assert leg1['nodes'][leg1['root']] == 'Leg_Plate_Connected'
 
 
 def test_the_document_is_the_loaded_hierarchy_item_for_item(tmp_path):
@@ -85,11 +85,9 @@ def test_the_document_is_the_loaded_hierarchy_item_for_item(tmp_path):
     assert len(doc['instances']) == len(g.instances) > 1
     for inst, drawn in zip(g.instances, doc['instances']):
         assert drawn['scope'] == inst.scope and drawn['name'] == inst.name
-        assert [n['name'] for n in drawn['nodes']] == [g.nodes[n].name for n in inst.nodes]
-        assert [i for i, n in enumerate(drawn['nodes']) if n.get('root')] == [
-            inst.root - inst.nodes.start]
-        assert {i + inst.nodes.start for i, n in enumerate(drawn['nodes'])
-                if n.get('leaf')} == set(inst.leaves)
+        assert drawn['nodes'] == [g.nodes[n].name for n in inst.nodes]
+        assert drawn['root'] + inst.nodes.start == inst.root
+        assert [n + inst.nodes.start for n in drawn['leaves']] == list(inst.leaves)
         upper = None if inst.upper_arc is None else g.arcs[inst.upper_arc]
         assert drawn['upper'] == (None if upper is None else {
             'graph': g.instances[upper.instance].scope, 'arc': upper.name})
@@ -187,7 +185,7 @@ def test_documents_that_do_not_fit_their_schema_are_refused():
     broken['instances'][0]['arcs'][0]['parent'] = 1000
     bad.append((broken, state))
     broken = copy.deepcopy(structure)
-    broken['instances'][0]['nodes'][0]['name'] = {'html': '<b>'}
+    broken['instances'][0]['nodes'][0] = {'html': '<b>'}
     bad.append((broken, state))
     for graph, graph_state in bad:
         picture = draw(graph, graph_state)
@@ -234,8 +232,11 @@ def _crafted_structure(tmp_path) -> tuple[dict, dict]:
     structure, state = documents(planner)
     n = 0
     for inst in structure['instances']:
-        for item in (*inst['nodes'], *inst['arcs']):
-            item['name'] = f'{CRAFTED[n % len(CRAFTED)]}#{n}'
+        inst['nodes'] = [f'{CRAFTED[(n + i) % len(CRAFTED)]}#{n + i}'
+                         for i, _ in enumerate(inst['nodes'])]
+        n += len(inst['nodes'])
+        for arc in inst['arcs']:
+            arc['name'] = f'{CRAFTED[n % len(CRAFTED)]}#{n}'
             n += 1
         inst['scope'] = 'scope " URL="javascript:alert(4)' + inst['scope']
     for inst in structure['instances']:
@@ -273,9 +274,9 @@ def test_a_crafted_name_cannot_make_an_attribute_or_markup(tmp_path):
     drawn_text = {t.text for t in svg.iter(f'{SVG}text')}
     ids = {g.get('id') for g in svg.iter(f'{SVG}g')}
     for inst in structure['instances']:
-        for node in inst['nodes']:
-            assert node['name'] in drawn_text, node['name']
-            assert f'node:{inst["scope"]}:{node["name"]}' in ids
+        for name in inst['nodes']:
+            assert name in drawn_text, name
+            assert f'node:{inst["scope"]}:{name}' in ids
     assert "hu<b>man\"</b>'s hyper-arc" in {t.text for t in svg.iter(f'{SVG}text')} | {
         ''.join(g.itertext()) for g in svg.iter(f'{SVG}text')}
 
