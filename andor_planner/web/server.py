@@ -252,6 +252,8 @@ class DashboardServer:
         source = (snapshot.get('graph'), snapshot.get('graph_state'))
         if source[0] is None or source[1] is None:
             return None
+        if source[0].get('content_hash') != source[1].get('content_hash'):
+            return None     # a graph switch under way: its other document is on its way
         drawn = self._picture_source
         if drawn is not None and drawn[0] is source[0] and drawn[1] is source[1]:
             return None
