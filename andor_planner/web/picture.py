@@ -107,56 +107,83 @@ def _cost(value: Any) -> Optional[str]:
     return format_cost(value)
 
 
-def read_documents(graph: Any, state: Any) -> list[DrawnInstance]:
-    """The instances and items of a graph document in the states a graph_state document
-    of the same graph gives them. Raises DocumentError on documents that do not match
-    their schemas or each other."""
+def _check_schemas(graph: Any, state: Any) -> None:
     if not isinstance(graph, dict) or graph.get('schema') != SCHEMA_GRAPH:
         raise DocumentError(f'~/graph is not an {SCHEMA_GRAPH} document')
     if not isinstance(state, dict) or state.get('schema') != SCHEMA_GRAPH_STATE:
         raise DocumentError(f'~/graph_state is not an {SCHEMA_GRAPH_STATE} document')
     if state.get('content_hash') != graph.get('content_hash'):
         raise DocumentError('~/graph_state is of another graph than ~/graph')
-    node_letters = _text(state.get('nodes'), 'the node states')
-    arc_letters = _text(state.get('arcs'), 'the arc states')
-    costs = _list(state.get('costs'), 'the arc costs')
+
+
+class _States:
+    """A graph_state document's letters and costs, taken item by item in document order."""
+
+    def __init__(self, state: dict):
+        self._nodes = iter(_text(state.get('nodes'), 'the node states'))
+        self._arcs = iter(_text(state.get('arcs'), 'the arc states'))
+        self._costs = iter(_list(state.get('costs'), 'the arc costs'))
+
+    @staticmethod
+    def _next(values):
+        for value in values:
+            return value
+        raise DocumentError('there are fewer states than items')
+
+    def node(self) -> str:
+        return NODE_STATES.get(self._next(self._nodes), 'open')
+
+    def arc(self) -> tuple[str, Optional[str]]:
+        """The next arc's state word and its cost as drawn."""
+        return ARC_STATES.get(self._next(self._arcs), 'open'), _cost(self._next(self._costs))
+
+    def check_all_taken(self) -> None:
+        for rest in (self._nodes, self._arcs, self._costs):
+            if next(rest, self) is not self:
+                raise DocumentError('there are more states than items')
+
+
+def _arc_item(scope: str, arc: Any, names: list[str], states: _States) -> DrawnItem:
+    if not isinstance(arc, dict):
+        raise DocumentError('an arc is not an object')
+    state, cost = states.arc()
+    lower = arc.get('refinement')
+    return DrawnItem('hyperarc', scope, _text(arc.get('name'), 'an arc name'), state,
+                     agent=_text(arc.get('agent'), 'an agent'), cost=cost,
+                     parent=names[_number(arc.get('parent'), len(names), 'a parent')],
+                     children=[names[_number(c, len(names), 'a child')]
+                               for c in _list(arc.get('children'), 'the children')],
+                     lower=None if lower is None else _text(lower, 'a refinement'))
+
+
+def _instance(inst: Any, active: bool, states: _States) -> DrawnInstance:
+    if not isinstance(inst, dict):
+        raise DocumentError('an instance is not an object')
+    drawn = DrawnInstance(_text(inst.get('scope'), 'a scope'), active)
+    names = [_text(name, 'a node name') for name in _list(inst.get('nodes'), 'the nodes')]
+    root = _number(inst.get('root'), len(names), 'a root')
+    drawn.items = [DrawnItem('node', drawn.scope, name, states.node(), root=n == root)
+                   for n, name in enumerate(names)]
+    drawn.items += [_arc_item(drawn.scope, arc, names, states)
+                    for arc in _list(inst.get('arcs'), 'the arcs')]
+    return drawn
+
+
+def read_documents(graph: Any, state: Any) -> list[DrawnInstance]:
+    """The instances and items of a graph document in the states a graph_state document
+    of the same graph gives them. Raises DocumentError on documents that do not match
+    their schemas or each other."""
+    _check_schemas(graph, state)
     raw = _list(graph.get('instances'), 'the instances')
     inactive = {_number(i, len(raw), 'an inactive instance')
                 for i in _list(state.get('inactive'), 'the inactive instances')}
-    instances, node_no, arc_no = [], 0, 0
-    for i, inst in enumerate(raw):
-        if not isinstance(inst, dict):
-            raise DocumentError('an instance is not an object')
-        drawn = DrawnInstance(_text(inst.get('scope'), 'a scope'), i not in inactive)
-        names = [_text(name, 'a node name') for name in _list(inst.get('nodes'), 'the nodes')]
-        root = _number(inst.get('root'), len(names), 'a root')
-        if node_no + len(names) > len(node_letters):
-            raise DocumentError('the node states do not match the nodes')
-        for n, name in enumerate(names):
-            drawn.items.append(DrawnItem('node', drawn.scope, name,
-                                         NODE_STATES.get(node_letters[node_no], 'open'),
-                                         root=n == root))
-            node_no += 1
-        for arc in _list(inst.get('arcs'), 'the arcs'):
-            if not isinstance(arc, dict) or arc_no >= min(len(arc_letters), len(costs)):
-                raise DocumentError('the arc states do not match the arcs')
-            lower = arc.get('refinement')
-            drawn.items.append(DrawnItem(
-                'hyperarc', drawn.scope, _text(arc.get('name'), 'an arc name'),
-                ARC_STATES.get(arc_letters[arc_no], 'open'),
-                agent=_text(arc.get('agent'), 'an agent'), cost=_cost(costs[arc_no]),
-                parent=names[_number(arc.get('parent'), len(names), 'a parent')],
-                children=[names[_number(c, len(names), 'a child')]
-                          for c in _list(arc.get('children'), 'the children')],
-                lower=None if lower is None else _text(lower, 'a refinement')))
-            arc_no += 1
-        instances.append(drawn)
-    if node_no != len(node_letters) or arc_no != len(arc_letters):
-        raise DocumentError('the states do not match the items')
-    by_number = [item for inst in instances for item in inst.items if item.kind == 'hyperarc']
+    states = _States(state)
+    instances = [_instance(inst, i not in inactive, states) for i, inst in enumerate(raw)]
+    states.check_all_taken()
+    arcs = [item for inst in instances for item in inst.items if item.kind == 'hyperarc']
     for failure in _list(state.get('failed'), 'the failures'):
         number, _agent, reason = _list(failure, 'a failure')
-        by_number[_number(number, len(by_number), 'a failed arc')].failed = _text(
+        arcs[_number(number, len(arcs), 'a failed arc')].failed = _text(
             reason, 'a failure reason')
     return instances
 
@@ -276,6 +303,30 @@ def render_svg(dot_text: str, timeout: float = DOT_TIMEOUT) -> str:
     return svg[svg.find('<svg'):]
 
 
+def _why_not_graphviz(layout: str, version: Optional[str], items: int,
+                      max_items: int) -> Optional[str]:
+    """Why the picture is the structured view, or None when Graphviz may lay it out."""
+    if layout == 'structured':
+        return 'structured view (the dashboard runs with layout:=structured)'
+    if version is None:
+        return ('structured view: Graphviz is not installed where the dashboard runs '
+                '(apt-get install graphviz gives the picture)')
+    if items > max_items:
+        return (f'structured view: {items} items is more than max_picture_items '
+                f'({max_items}) for a picture')
+    return None
+
+
+def _laid_out(dot_text: str) -> tuple[Optional[str], str]:
+    """Graphviz's SVG of the text, or None and why not."""
+    try:
+        return render_svg(dot_text), ''
+    except (OSError, subprocess.SubprocessError) as err:
+        detail = getattr(err, 'stderr', b'') or b''
+        return None, (f'structured view: Graphviz failed ({type(err).__name__}'
+                      f'{": " + detail.decode(errors="replace").strip() if detail else ""})')
+
+
 def draw(graph: Any, state: Any, layout: str = 'auto', max_items: int = 3000,
          fold_inactive: str = 'auto') -> Picture:
     """The picture of one ``~/graph`` document in the state of one ``~/graph_state``, laid
@@ -295,29 +346,16 @@ def draw(graph: Any, state: Any, layout: str = 'auto', max_items: int = 3000,
         return Picture('structured', f'the planner\'s graph could not be read: {err}', 0,
                        instances=[])
     items = sum(len(instance.items) for instance in instances)
-    version = graphviz_version()
     drawn = instances
     if fold_inactive == 'always' or (fold_inactive == 'auto'
                                      and len(instances) > FOLD_ABOVE_INSTANCES):
         drawn = fold(instances)
     folded = len(instances) - len(drawn)
-    drawn_items = sum(len(instance.items) for instance in drawn)
-    if layout == 'structured':
-        note = 'structured view (the dashboard runs with layout:=structured)'
-    elif version is None:
-        note = ('structured view: Graphviz is not installed where the dashboard runs '
-                '(apt-get install graphviz gives the picture)')
-    elif drawn_items > max_items:
-        note = (f'structured view: {drawn_items} items is more than max_picture_items '
-                f'({max_items}) for a picture')
-    else:
-        try:
-            svg = render_svg(picture_dot(drawn, agents, human, away))
-        except (OSError, subprocess.SubprocessError) as err:
-            detail = getattr(err, 'stderr', b'') or b''
-            note = (f'structured view: Graphviz failed ({type(err).__name__}'
-                    f'{": " + detail.decode(errors="replace").strip() if detail else ""})')
-        else:
+    version = graphviz_version()
+    note = _why_not_graphviz(layout, version, sum(len(i.items) for i in drawn), max_items)
+    if note is None:
+        svg, note = _laid_out(picture_dot(drawn, agents, human, away))
+        if svg is not None:
             note = f'laid out by Graphviz dot {version}'
             if folded:
                 note += (f'; {folded} inactive lower graph{"s" if folded > 1 else ""} left out '
