@@ -73,8 +73,6 @@ class StateOutput:
         self._picture_revision: dict[str, Optional[int]] = dict.fromkeys(
             topic for topic, *_ in self._pictures)
         self._graph_of: Optional[tuple] = None
-        #: Seconds and bytes of the last ~/graph document (built once per loaded graph).
-        self.graph_figures: Optional[tuple[float, int]] = None
         # The feasible documents of the current run, item by item, and their deltas.
         self._writer: Optional[FeasibleWriter] = None
         self._delta_follows = False         # the last document's delta was published
@@ -151,13 +149,14 @@ class StateOutput:
         if not new_state and summary == self._published_summary:
             return
         self._published_revision, self._published_summary = planner.revision, summary
-        self._publish_graph(planner)
         if self._writer is None or self._writer.planner is not planner:
             self._writer = FeasibleWriter(planner)
             self._delta_follows = False
         self._feasible_pub.publish(String(data=self._writer.text(summary)))
         if new_state:
             self._publish_assignments(planner)
+            # After the state: on a big graph the structure takes a while to build.
+            self._publish_graph(planner)
         # A delta only for a subscriber; one who comes after a gap gets every item.
         if self._delta_pub.get_subscription_count() > 0:
             self._delta_pub.publish(String(data=self._writer.delta(
@@ -169,15 +168,12 @@ class StateOutput:
     def _publish_graph(self, planner: Planner) -> None:
         """~/graph, when the planner is on another graph (or other agents) than the one
         last published: at start-up, after a graph switch; a reset keeps the structure."""
-        source = (planner.graph, planner.arc_agent)
-        if self._graph_of is not None and all(
-                a is b for a, b in zip(source, self._graph_of)):
+        held = self._graph_of
+        if held is not None and held[0] is planner.graph and (
+                held[1] is planner.arc_agent or held[1] == planner.arc_agent):
             return
-        self._graph_of = source
-        started = time.monotonic()
-        text = dumps(graph_document(planner))
-        self.graph_figures = (time.monotonic() - started, len(text.encode()))
-        self._graph_pub.publish(String(data=text))
+        self._graph_of = (planner.graph, planner.arc_agent)
+        self._graph_pub.publish(String(data=dumps(graph_document(planner))))
 
     def _publish_assignments(self, planner: Planner) -> None:
         assignments = planner.assignments()

@@ -92,3 +92,15 @@ def test_a_late_subscriber_gets_the_graph_once_and_a_switch_sends_the_new_one(ro
     later.wait_for(lambda: later.graphs and later.states, 'the latched switched graph')
     assert later.graphs == late.graphs[1:]
     assert later.states[-1]['content_hash'] == switched.content_hash
+
+
+def test_a_reset_keeps_the_structure_and_sends_the_state(ros):
+    ros.planner()
+    probe = ros.probe()
+    seen = watcher(ros, 'reset_graph_watcher')
+    seen.wait_for(lambda: seen.graphs and seen.states, 'the latched graph and graph_state')
+    assert probe.send_and_wait_event(NODE, 'Plate_initialPose')['accepted']
+    seen.wait_for(lambda: seen.states[-1]['nodes'][0] == 's', 'the report in graph_state')
+    assert probe.call('reset').success
+    seen.wait_for(lambda: seen.states[-1]['nodes'][0] == 'f', 'the reset in graph_state')
+    assert len(seen.graphs) == 1
