@@ -27,7 +27,7 @@ from rclpy.node import Node
 
 from ..client import PlannerClient
 from ..web.picture import FOLDS, LAYOUTS
-from .interface import (DEFAULT_PLANNER, FAILED_HYPERARCS, GET_PLAN, GRAPH_DOT,
+from .interface import (DEFAULT_PLANNER, FAILED_HYPERARCS, GET_PLAN, GRAPH_STATE,
                         SOLVED_HYPERARCS, SOLVED_NODES)
 from .planner_node import ignore_late_interrupts, spin_until_shutdown
 
@@ -94,9 +94,10 @@ class DashboardNode(Node):
     fold_inactive, max_picture_items.
 
     Talks to the planner through one `andor_planner.client.PlannerClient`: follows its
-    ~/feasible, ~/assignments and ~/events, and ~/graph_dot for the picture; reports on its
-    report topics (each page's report gets the planner's answer to it); calls
-    <planner>/get_plan (after every new revision), <planner>/undo, <planner>/reset.
+    ~/feasible, ~/assignments and ~/events, and ~/graph and ~/graph_state for the picture
+    (the task's structure and each item's state); reports on its report topics (each page's
+    report gets the planner's answer to it); calls <planner>/get_plan (after every new
+    revision), <planner>/undo, <planner>/reset.
 
     It is the server's `PlannerLink`: `snapshot`, `report` and `trigger` may be called from
     the web server's thread.
@@ -110,7 +111,8 @@ class DashboardNode(Node):
         self._feasible: Optional[dict] = None
         self._assignments: Optional[dict] = None
         self._plan: Optional[dict] = None
-        self._dot: Optional[str] = None
+        self._graph: Optional[dict] = None
+        self._graph_state: Optional[dict] = None
         self._events: deque[dict] = deque(maxlen=EVENTS_KEPT)
         self._connected = False
         self._events_connected = False
@@ -142,15 +144,17 @@ class DashboardNode(Node):
 
     def _create_endpoints(self) -> None:
         try:
-            self.client = PlannerClient(self, self.planner, watch_period=WATCH_PERIOD)
+            self.client = PlannerClient(self, self.planner, graph=True,
+                                        watch_period=WATCH_PERIOD)
         except NameValidationException as err:
             raise DashboardConfigError(f'planner {self.planner!r} is not a node name: '
                                        f'{err}') from None
         self.client.on_feasible = self._on_feasible
         self.client.on_assignments = self._on_assignments
         self.client.on_event = self._on_event
-        # The picture's feed.
-        self.client.follow(GRAPH_DOT, self._on_dot, raw=True)
+        # The picture's feed: the structure, and the state of each of its items.
+        self.client.on_graph = self._on_graph
+        self.client.follow(GRAPH_STATE, self._on_graph_state)
         self.create_timer(WATCH_PERIOD, self._watch)
 
     def _param(self, name: str):
@@ -178,9 +182,14 @@ class DashboardNode(Node):
             self._assignments = doc
         self._changed()
 
-    def _on_dot(self, text: str) -> None:
+    def _on_graph(self, doc: dict) -> None:
         with self._lock:
-            self._dot = text
+            self._graph = doc
+        self._changed()
+
+    def _on_graph_state(self, doc: dict) -> None:
+        with self._lock:
+            self._graph_state = doc
         self._changed()
 
     def _on_event(self, event: dict) -> None:
@@ -240,7 +249,7 @@ class DashboardNode(Node):
                     'failures_supported': self._failures_supported,
                     'feasible': self._feasible, 'assignments': self._assignments,
                     'plan': self._plan, 'events': list(self._events)[-100:],
-                    'dot': self._dot}
+                    'graph': self._graph, 'graph_state': self._graph_state}
 
     def report(self, kind: str, item: dict) -> Future:
         """Send one report item; the future gets the planner's event for it."""

@@ -26,8 +26,11 @@ ASSIGNMENTS = 'assignments'
 #: What changed in ~/feasible since the document before (andor_planner/feasible_delta/1).
 FEASIBLE_DELTA = 'feasible_delta'
 GRAPH_DOT = 'graph_dot'
-#: The graph's structure, latched (JSON; the picture feed of the dashboard).
+#: The task's structure, once per loaded graph (andor_planner/graph/1, core/graph_document.py),
+#: and the state of each of its items (andor_planner/graph_state/1, only for a subscriber):
+#: what a picture is drawn from, where ~/graph_dot is DOT text for DOT tools.
 GRAPH = 'graph'
+GRAPH_STATE = 'graph_state'
 NEXT_ACTION = 'next_action'          # per agent: <agent>/next_action
 # Answers out (std_msgs/String JSON, one per report item, undo and reset).
 EVENTS = 'events'
@@ -132,6 +135,10 @@ ENDPOINTS = (
      'which agent does which feasible hyper-arc now'),
     ('<agent>/' + NEXT_ACTION, 'out', 'std_msgs/msg/String', 'LATCHED_QOS',
      'scope:arc the agent should do now, or empty'),
+    (GRAPH, 'out', 'std_msgs/msg/String', 'LATCHED_QOS',
+     'the task\'s structure: instances, nodes, arcs, once per loaded graph'),
+    (GRAPH_STATE, 'out', 'std_msgs/msg/String', 'LATCHED_QOS',
+     'the state of every item of ~/graph, built only while someone subscribes'),
     (GRAPH_DOT, 'out', 'std_msgs/msg/String', 'LATCHED_QOS',
      'Graphviz DOT of the state, built only while someone subscribes'),
     (EVENTS, 'out', 'std_msgs/msg/String', 'EVENTS_QOS',

@@ -161,10 +161,14 @@ def endpoints() -> list[tuple[str, str, str, str, str]]:
 
 def test_the_endpoint_table_covers_every_endpoint_constant():
     names = {row[0] for row in endpoints()}
-    topic_constants = ('SOLVED_NODES', 'SOLVED_HYPERARCS', 'FAILED_HYPERARCS',
-                       'AGENT_AVAILABILITY', 'FEASIBLE', 'ASSIGNMENTS', 'FEASIBLE_DELTA',
-                       'GRAPH_DOT', 'EVENTS', 'DIAGNOSTICS', 'GET_PLAN', 'UNDO', 'RESET')
-    assert {INTERFACE[c] for c in topic_constants} <= names
+    # Every name constant of the module (a str that is not the node's own name) is an
+    # endpoint: a topic added to interface.py without a row here fails.
+    topic_constants = {c for c, value in INTERFACE.items()
+                       if isinstance(value, str) and c.isupper()
+                       and c not in ('NODE_NAME', 'DEFAULT_PLANNER', 'NEXT_ACTION')}
+    assert len(topic_constants) >= 15, sorted(topic_constants)
+    missing = {c for c in topic_constants if INTERFACE[c] not in names}
+    assert not missing, f'interface.py: no ENDPOINTS row for {sorted(missing)}'
     assert '<agent>/' + INTERFACE['NEXT_ACTION'] in names
     assert set(INTERFACE['REPORT_TOPICS']) <= names
     for name, direction, kind, qos, meaning in endpoints():
