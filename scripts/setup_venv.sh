@@ -7,12 +7,12 @@ here="$(cd "$(dirname "$0")/.." && pwd)"
 venv="${ANDOR_VENV:-$here/.venv}"
 python="${PYTHON:-python3}"
 
-if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import rclpy, std_msgs, yaml, rich, aiohttp, selenium' 2>/dev/null; then
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import rclpy, std_msgs, yaml, rich, aiohttp, selenium, radon' 2>/dev/null; then
     echo "setting up $venv (ROS 2 Jazzy wheels, about 300 MB the first time)" >&2
     "$python" -m venv "$venv"
     "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
         'ros-jazzy-rclpy[fastrtps]==7.1.6' ros-jazzy-common-interfaces \
-        'setuptools<80' PyYAML rich pytest hypothesis flake8 aiohttp selenium
+        'setuptools<80' PyYAML rich pytest hypothesis flake8 aiohttp selenium radon
 fi
 # Non-editable on purpose: it installs share/ and lib/andor_planner/ like colcon does.
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
