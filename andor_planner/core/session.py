@@ -21,7 +21,7 @@ from .planner import AVAILABILITY, FAILED, Planner
 from .problems import AndOrError, JournalError, ReportFormatError
 from .reports import parse_availability, parse_report, ReportRequest
 
-#: `replay` lives in journal.py; it is named here too for the callers that import it here.
+#: `replay` lives in journal_replay.py; it is named here too for the callers that import it here.
 __all__ = ['replay', 'Session']
 
 
