@@ -1,4 +1,5 @@
-"""The loaded hierarchy: every graph instance, node and hyper-arc, with integer ids.
+"""Loading a hierarchy: from the top graph file to a `TaskGraph` (the records are in
+`hierarchy`, and named here too for the callers).
 
 `load_graph` reads the top-level file and every lower-level file it names, checks them all,
 and either returns a `TaskGraph` or raises `GraphLoadError` with every problem at once. A
@@ -6,9 +7,7 @@ lower graph named by several arcs is read once and instantiated once per arc.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
 import contextlib
-from dataclasses import dataclass, field
 import gc
 import hashlib
 from itertools import compress, repeat
@@ -19,7 +18,9 @@ from typing import Iterator, Optional
 
 from .costs import arc_value, format_cost, node_value
 from .graph_file import ARC_COST, ARC_LOWER, Cost, GraphDescription, read_graph_file
-from .items import INF, slot_setters
+from .hierarchy import (GraphInstance, HyperArc, IdsByName, new_arc, new_instance, new_node,
+                        Node, ScopedIds, TaskGraph)
+from .items import INF
 from .problems import ERROR, GraphLoadError, Problem, quoted, WARNING
 from .reports import MAX_SCOPE_LENGTH
 
@@ -27,83 +28,9 @@ from .reports import MAX_SCOPE_LENGTH
 MAX_INSTANCES = 100_000
 MAX_ITEMS = 2_000_000
 
-
-@dataclass(frozen=True, slots=True)
-class Node:
-    """A state of the cooperation, inside one graph instance."""
-
-    id: int
-    instance: int
-    name: str
-    cost: Cost
-    producers: tuple[int, ...]   # hyper-arcs whose parent this is
-    users: tuple[int, ...]       # hyper-arcs that have it as a child
-
-
-@dataclass(frozen=True, slots=True)
-class HyperArc:
-    """An action that turns all its children into its parent (optionally refined)."""
-
-    id: int
-    instance: int
-    name: str
-    parent: int
-    children: tuple[int, ...]
-    cost: Cost                   # the file's number (not used when refined)
-    lower: Optional[int]         # the lower-level instance that refines it
-
-
-@dataclass(frozen=True, slots=True)
-class GraphInstance:
-    """One use of a graph file: the top graph, or a lower graph for one upper arc."""
-
-    id: int
-    scope: str
-    name: str
-    file: str
-    root: int
-    upper_arc: Optional[int]
-    depth: int
-    nodes: range
-    arcs: range
-    leaves: tuple[int, ...]
-
-
-@dataclass(slots=True)
-class TaskGraph:
-    """The whole loaded hierarchy. Immutable after loading (by convention)."""
-
-    path: str
-    instances: tuple[GraphInstance, ...]
-    nodes: tuple[Node, ...]
-    arcs: tuple[HyperArc, ...]
-    warnings: tuple[Problem, ...]
-    content_hash: str
-    files: tuple[str, ...]
-    # (scope, name) -> id, name -> ids in every instance (in id order), scope -> instance
-    node_index: Mapping[tuple[str, str], int] = field(default_factory=dict)
-    arc_index: Mapping[tuple[str, str], int] = field(default_factory=dict)
-    nodes_by_name: Mapping[str, list[int]] = field(default_factory=dict)
-    arcs_by_name: Mapping[str, list[int]] = field(default_factory=dict)
-    instance_by_scope: dict[str, int] = field(default_factory=dict)
-
-    @property
-    def top(self) -> GraphInstance:
-        return self.instances[0]
-
-    @property
-    def root(self) -> int:
-        return self.instances[0].root
-
-    def scope_of_node(self, node: int) -> str:
-        return self.instances[self.nodes[node].instance].scope
-
-    def scope_of_arc(self, arc: int) -> str:
-        return self.instances[self.arcs[arc].instance].scope
-
-    @property
-    def depth(self) -> int:
-        return 1 + max(i.depth for i in self.instances)
+#: The records are the hierarchy module's; callers name them through this one as well.
+__all__ = ['check_graph', 'collector_paused', 'GraphInstance', 'HyperArc', 'IdsByName',
+           'load_graph', 'MAX_INSTANCES', 'MAX_ITEMS', 'Node', 'ScopedIds', 'TaskGraph']
 
 
 def _candidates(name: str, including_dir: str, top_dir: str) -> list[str]:
@@ -442,12 +369,15 @@ class _Loader:
                         f'but its lower graph {self.display(lower)} costs '
                         f'{format_cost(lower_best)} at best; the lower graph\'s cost is used'))
 
-    def build(self) -> TaskGraph:
+    def _place_instances(self) -> tuple[list[tuple[str, str, Optional[int], int, int, int]],
+                                        dict[int, int], int, int]:
+        """Where each instance goes: (file, scope, upper arc, depth, its first node id, its
+        first arc id) per instance, the instance refining each refined arc, and the numbers
+        of nodes and arcs.
+
+        Instances depth first, each before the instances refining its arcs (ids follow that
+        order); an explicit stack, as hierarchies may be deeper than the recursion limit."""
         descs = self.descs
-        # Instances depth first, each before the instances refining its arcs (ids follow
-        # that order); an explicit stack, as hierarchies may be deeper than the recursion
-        # limit. This first pass only places each instance: (file, scope, upper arc,
-        # depth, its first node id, its first arc id).
         plan: list[tuple[str, str, Optional[int], int, int, int]] = []
         refining: dict[int, int] = {}       # refined arc -> the instance refining it
         todo: list[tuple[str, str, Optional[int], int]] = [
@@ -465,6 +395,25 @@ class _Loader:
                                   for arc, lower in self.refined_arcs(path)]))
             node_count += len(desc.node_names)
             arc_count += len(names)
+        return plan, refining, node_count, arc_count
+
+    def _content_hash(self) -> str:
+        """The hash of every file of the hierarchy, each named by its path from the top
+        file's folder (so a hierarchy moved as a whole keeps its hash)."""
+        digest = hashlib.sha256()
+        top_dir = self.top_dir + os.sep
+        for path in sorted(self.raw):
+            # Files are absolute and normalised: below the top folder, the relative path
+            # is the rest of the string (os.path.relpath takes a good share of loading).
+            rel = path[len(top_dir):] if path.startswith(top_dir) else os.path.relpath(
+                path, self.top_dir)
+            digest.update(rel.encode() + b'\0')
+            digest.update(self.raw[path] + b'\0')
+        return digest.hexdigest()
+
+    def build(self) -> TaskGraph:
+        descs = self.descs
+        plan, refining, node_count, arc_count = self._place_instances()
         # One int object per id, shared by the records and tuples that hold it (the top
         # file's own, which its instance uses as they are, then one for each further id).
         top = descs[self.top_path].indexed
@@ -490,24 +439,15 @@ class _Loader:
                 users = [tuple(map(arc_id, u)) if u else u for u in g.users]
                 parents = list(map(node_id, g.parents))
                 children = [tuple(map(node_id, c)) for c in g.children]
-            nodes += map(_new_node, own_nodes, repeat(inst_id), desc.node_names, desc.node_costs,
+            nodes += map(new_node, own_nodes, repeat(inst_id), desc.node_names, desc.node_costs,
                          producers, users)
-            arcs += map(_new_arc, own_arcs, repeat(inst_id), desc.arc_names, parents, children,
+            arcs += map(new_arc, own_arcs, repeat(inst_id), desc.arc_names, parents, children,
                         desc.arc_costs, map(refining.get, own_arcs))
             leaves = tuple(compress(own_nodes, map(not_, producers)))
-            instances.append(_new_instance(
+            instances.append(new_instance(
                 inst_id, scope, desc.name, self.display(path), own_nodes[g.root], upper, depth,
                 range(first_node, first_node + len(own_nodes)),
                 range(first_arc, first_arc + len(own_arcs)), leaves))
-        digest = hashlib.sha256()
-        top_dir = self.top_dir + os.sep
-        for path in sorted(self.raw):
-            # Files are absolute and normalised: below the top folder, the relative path
-            # is the rest of the string (os.path.relpath takes a good share of loading).
-            rel = path[len(top_dir):] if path.startswith(top_dir) else os.path.relpath(
-                path, self.top_dir)
-            digest.update(rel.encode() + b'\0')
-            digest.update(self.raw[path] + b'\0')
         instance_by_scope = {inst.scope: inst.id for inst in instances}
         node_tables = [descs[path].indexed.node_index for path, *_ in plan]
         arc_tables = [descs[path].indexed.arc_index for path, *_ in plan]
@@ -515,146 +455,12 @@ class _Loader:
         arc_firsts = [step[5] for step in plan]
         return TaskGraph(self.display(self.top_path), tuple(instances), tuple(nodes),
                          tuple(arcs), tuple(p for p in self.problems if not p.is_error),
-                         digest.hexdigest(), tuple(self.display(p) for p in sorted(self.raw)),
+                         self._content_hash(), tuple(self.display(p) for p in sorted(self.raw)),
                          ScopedIds(instance_by_scope, node_tables, node_firsts, node_ids),
                          ScopedIds(instance_by_scope, arc_tables, arc_firsts, arc_ids),
                          IdsByName(node_tables, node_firsts, node_ids),
                          IdsByName(arc_tables, arc_firsts, arc_ids),
                          instance_by_scope)
-
-
-class ScopedIds(Mapping):
-    """(scope, name) -> the id of a node (or of an arc), as a dict would answer, from one
-    name table per file: a lower graph's table serves all its instances, and no key is
-    made per item (a dict of 100 000 (scope, name) keys is 10 MB)."""
-
-    def __init__(self, instance_by_scope: dict[str, int], tables: list[dict[str, int]],
-                 firsts: list[int], ids: list[int]):
-        self._instance_by_scope = instance_by_scope
-        self._tables = tables           # per instance: name -> place in its file
-        self._firsts = firsts           # per instance: the id of its first node (arc)
-        self._ids = ids
-
-    def get(self, key: tuple[str, str], default=None):
-        """The id, or `default` (the planner looks up every report's item here)."""
-        if isinstance(key, tuple) and len(key) == 2:
-            inst = self._instance_by_scope.get(key[0])
-            if inst is not None:
-                place = self._tables[inst].get(key[1])
-                if place is not None:
-                    return self._ids[self._firsts[inst] + place]
-        return default
-
-    def __getitem__(self, key: tuple[str, str]) -> int:
-        found = self.get(key)
-        if found is None:
-            raise KeyError(key)
-        return found
-
-    def __contains__(self, key: object) -> bool:
-        return self.get(key) is not None
-
-    def __iter__(self) -> Iterator[tuple[str, str]]:
-        for scope, inst in self._instance_by_scope.items():
-            for name in self._tables[inst]:
-                yield scope, name
-
-    def __len__(self) -> int:
-        return sum(map(len, self._tables))
-
-
-class IdsByName(Mapping):
-    """name -> the ids of the nodes (or arcs) of that name in every instance, in id order,
-    as a dict of lists would answer. A name's list is made when it is first asked for
-    (most never are) from the file tables."""
-
-    def __init__(self, tables: list[dict[str, int]], firsts: list[int], ids: list[int]):
-        # file table -> the first ids of its instances; files in the order of their first
-        # instance, as names first appear in id order
-        self._files: dict[int, tuple[dict[str, int], list[int]]] = {}
-        for table, first in zip(tables, firsts):
-            self._files.setdefault(id(table), (table, []))[1].append(first)
-        self._ids = ids
-        self._made: dict[str, list[int]] = {}
-        self._count: Optional[int] = None
-
-    def __getitem__(self, name: str) -> list[int]:
-        made = self._made.get(name)
-        if made is not None:
-            return made
-        found: list[int] = []
-        sources = 0
-        for table, firsts in self._files.values():
-            place = table.get(name)
-            if place is not None:
-                ids = self._ids
-                found += [ids[first + place] for first in firsts]
-                sources += 1
-        if not found:
-            raise KeyError(name)
-        if sources > 1:
-            found.sort()
-        return self._made.setdefault(name, found)
-
-    def __iter__(self) -> Iterator[str]:
-        seen: set[str] = set()
-        for table, _ in self._files.values():
-            for name in table:
-                if name not in seen:
-                    seen.add(name)
-                    yield name
-
-    def __len__(self) -> int:
-        if self._count is None:
-            self._count = len(set().union(*(table for table, _ in self._files.values())))
-        return self._count
-
-
-# Loading makes a record per node and arc (120 000 for a 10 000-leg hierarchical table),
-# through their slots' setters (items.slot_setters says why).
-_set_node = slot_setters(Node)
-_set_arc = slot_setters(HyperArc)
-
-
-def _new_node(id: int, instance: int, name: str, cost: Cost, producers: tuple[int, ...],
-              users: tuple[int, ...], _set=_set_node, _new=object.__new__) -> Node:
-    """Node(id, instance, name, cost, producers, users), made faster (see above)."""
-    node = _new(Node)
-    set_id, set_instance, set_name, set_cost, set_producers, set_users = _set
-    set_id(node, id)
-    set_instance(node, instance)
-    set_name(node, name)
-    set_cost(node, cost)
-    set_producers(node, producers)
-    set_users(node, users)
-    return node
-
-
-def _new_arc(id: int, instance: int, name: str, parent: int, children: tuple[int, ...],
-             cost: Cost, lower: Optional[int], _set=_set_arc, _new=object.__new__
-             ) -> HyperArc:
-    """HyperArc(id, instance, name, parent, children, cost, lower), made faster."""
-    arc = _new(HyperArc)
-    set_id, set_instance, set_name, set_parent, set_children, set_cost, set_lower = _set
-    set_id(arc, id)
-    set_instance(arc, instance)
-    set_name(arc, name)
-    set_parent(arc, parent)
-    set_children(arc, children)
-    set_cost(arc, cost)
-    set_lower(arc, lower)
-    return arc
-
-
-_set_instance = slot_setters(GraphInstance)
-
-
-def _new_instance(*fields, _set=_set_instance, _new=object.__new__) -> GraphInstance:
-    """GraphInstance(*fields), made through its slots (as the records above)."""
-    inst = _new(GraphInstance)
-    for set_field, value in zip(_set, fields):
-        set_field(inst, value)
-    return inst
 
 
 @contextlib.contextmanager

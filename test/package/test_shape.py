@@ -68,7 +68,8 @@ def _offenders() -> list[str]:
 
 def test_the_limits_see_every_module():
     paths = [path for path, _ in _sources()]
-    assert 'andor_planner/core/planner.py' in paths and 'andor_planner/ros/planner_node.py' in paths
+    assert 'andor_planner/core/planner.py' in paths
+    assert 'andor_planner/ros/planner_node.py' in paths
     for path, _ in CLASS_LIMITS:
         assert path in paths, f'{path} is named in CLASS_LIMITS but does not exist'
 
