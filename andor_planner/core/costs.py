@@ -26,12 +26,12 @@ from __future__ import annotations
 
 import bisect
 from fractions import Fraction
-import heapq
 from itertools import compress, count, repeat
 from operator import attrgetter, ge, not_
 from typing import Callable, Iterable, Optional, TYPE_CHECKING
 
 from .chains import Chain, decompose
+from .cost_update import update_below, update_regrets
 from .graph_file import Cost
 from .items import INF, LowerLeaves, Number, Status
 
@@ -141,7 +141,8 @@ class CostModel:
         self.version = 0
         # Scratch containers of `update`, reused (a report allocates next to nothing that
         # the garbage collector would have to scan): the two heaps, what the upward pass
-        # changed (see `_update_below`), and chain values asked for by the downward one.
+        # changed (see `cost_update.update_below`), and chain values asked for by the
+        # downward one.
         self._below_heap: list[int] = []
         self._regret_heap: list[int] = []
         self._changes: tuple[list[int], list[tuple[Chain, int]], list[int]] = ([], [], [])
@@ -154,8 +155,8 @@ class CostModel:
         # changed in place).
         self._below_statics = (
             n_nodes, self._at_rank, self.alpha, self.beta, self._parent, c.frame,
-            c.chain_of, self._status, self._can_run, self.node_own, self.arc_own,
-            self._producers, c.ext_plain, c.ext_chain, c.fin, self._dp_users, self._rank)
+            self._status, self._can_run, self.node_own, self.arc_own, self._producers,
+            c.ext_plain, c.ext_chain, c.fin, self._rank)
         # below[root], read before every report: the root is the top of its chain if it
         # is on one (nothing uses it), so its value is the chain tree's root.
         root_chain = c.chain_of[g.root]
@@ -287,8 +288,8 @@ class CostModel:
 
     # ------------------------------------------------------------------------------------
     # the programme, one item at a time
-    # `_update_below` and `_update_regrets` inline these formulas (the hot path); the test
-    # comparing an updated model with a fresh `recompute_all` keeps the copies equal.
+    # `cost_update.update_below` and `update_regrets` inline these formulas (the hot path);
+    # the test comparing an updated model with a fresh `recompute_all` keeps the copies equal.
     def _node_rel(self, n: int) -> tuple[Number, Number]:
         status = self._status[n]
         if status == SOLVED:
@@ -451,221 +452,5 @@ class CostModel:
                     scratch.clear()
                 self.last_update_size = len(dirty_nodes)
                 return
-        changed, moved, inf_moved = self._update_below(dirty_nodes, dirty_arcs)
-        self._update_regrets(changed, dirty_nodes, moved, inf_moved)
-
-    def _update_below(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]
-                      ) -> tuple[list[int], list[tuple[Chain, int]], list[int]]:
-        """Upwards, inputs first. Returns the items whose map changed, the chain positions
-        whose value may have moved, and the spines whose value became or stopped being
-        INF."""
-        (n_nodes, at_rank, alpha, beta, parent, frame, chain_of, status, can_run,
-         node_own, arc_own, producers, ext_plain, ext_chain, fin, dp_users,
-         rank) = self._below_statics
-        heap = self._below_seeds(dirty_nodes, dirty_arcs)
-        heappush, heappop = heapq.heappush, heapq.heappop
-        chain_value = self._chain_value
-        changed, moved, inf_moved = self._changes
-        changed.clear()
-        moved.clear()
-        inf_moved.clear()
-        # An item may be pushed more than once; what it raises ranks above it, so its
-        # copies pop one after the other and all but the first are skipped.
-        last, count = -1, 0
-        # The two formulas (`_node_rel`, `_arc_rel`) inline: this loop is the hot path.
-        while heap:
-            r = heappop(heap)
-            if r == last:
-                continue
-            last = r
-            count += 1
-            item = at_rank[r]
-            if item < n_nodes:
-                st = status[item]
-                if st == SOLVED:
-                    a, b = INF, 0
-                elif st == FEASIBLE or not producers[item]:
-                    a, b = INF, node_own[item]
-                else:
-                    a = b = INF
-                    for x in producers[item]:
-                        x += n_nodes
-                        if alpha[x] < a:
-                            a = alpha[x]
-                        if beta[x] < b:
-                            b = beta[x]
-                    own = node_own[item]
-                    a, b = own + a, own + b
-            else:
-                arc = item - n_nodes
-                if not can_run[arc]:
-                    a = b = INF
-                else:
-                    b = arc_own[arc]
-                    for i in ext_plain[arc]:
-                        b += beta[i]
-                    for i in ext_chain[arc]:
-                        b += chain_value(i)
-                    a, f = INF, fin[arc]
-                    if f >= 0:
-                        a, b = (b, INF) if f == frame[item] else (b + alpha[f], b + beta[f])
-            old_a, old_b = alpha[item], beta[item]
-            if a == old_a and b == old_b:
-                continue
-            alpha[item], beta[item] = a, b
-            changed.append(item)
-            f = frame[item]
-            if f >= 0 and (old_a != INF and old_b != INF) != (a != INF and b != INF):
-                self._mixed(f, 1 if a != INF and b != INF else -1)
-            if item >= n_nodes:
-                heappush(heap, rank[parent[arc]])
-                continue
-            if chain_of[item] is not None:
-                for r in self._chain_node_moved(item, a, b, moved, inf_moved):
-                    heappush(heap, r)
-            for u in dp_users[item]:
-                # Arcs framed by this node are relative to it: its change is not theirs.
-                if frame[n_nodes + u] != item:
-                    heappush(heap, rank[n_nodes + u])
-        self.last_update_size = count
-        return changed, moved, inf_moved
-
-    def _below_seeds(self, dirty_nodes: Iterable[int], dirty_arcs: Iterable[int]
-                     ) -> list[int]:
-        """The upward pass's heap: the ranks of the changed items."""
-        rank, n_nodes = self._rank, self._n
-        # Plain loops: a report changes a handful of items, and builtins (map) cost more
-        # to set up than they save on so few.
-        heap = self._below_heap         # (empty: every pass pops it to the end)
-        for n in dirty_nodes:
-            heap.append(rank[n])
-        for a in dirty_arcs:
-            heap.append(rank[n_nodes + a])
-        heapq.heapify(heap)
-        return heap
-
-    def _chain_node_moved(self, n: int, a: Number, b: Number,
-                          moved: list[tuple[Chain, int]], inf_moved: list[int]
-                          ) -> tuple[int, ...]:
-        """A chain node got a new map: update its chain's tree and INF flags. Returns the
-        ranks of the arcs outside the chain that use nodes above it (their values moved
-        too)."""
-        chains = self.chains
-        chain, pos = chains.chain_of[n], chains.pos_of[n]
-        chain.set(pos, a, b)
-        moved.append((chain, pos))
-        self._track_inf(chain, pos, inf_moved)
-        ext = chain.ext
-        if not ext or ext[-1] <= pos:
-            return ()
-        rank, n_nodes, ext_users = self._rank, self._n, chains.ext_users
-        raised = []
-        for i in ext[bisect.bisect_right(ext, pos):]:
-            for u in ext_users[chain.nodes[i]]:
-                raised.append(rank[n_nodes + u])
-        return tuple(raised)
-
-    def _track_inf(self, chain: Chain, pos: int, inf_moved: list[int]) -> None:
-        """Keep `x_inf` of the chain's nodes from pos up; note the ones that changed."""
-        nodes, x_inf, alpha, beta = chain.nodes, self.x_inf, self.alpha, self.beta
-        below_inf = pos > 0 and x_inf[nodes[pos - 1]]
-        while pos < len(nodes):
-            n = nodes[pos]
-            now = beta[n] == INF and (alpha[n] == INF or below_inf)
-            if now == x_inf[n]:
-                return
-            x_inf[n] = now
-            inf_moved.append(n)
-            below_inf = now
-            pos += 1
-
-    def _update_regrets(self, changed: list[int], dirty_nodes: Iterable[int],
-                        moved: list[tuple[Chain, int]], inf_moved: list[int]) -> None:
-        """Downwards, parents first. A changed below[p] changes the regret of every arc
-        producing p; a changed arc_below changes that arc's regret; a moved chain value
-        changes the regrets in the blocks above it that depend on its actual value."""
-        heap = self._regret_seeds(changed, dirty_nodes, moved, inf_moved)
-        if not heap:
-            return
-        (n_nodes, at_rank, rank, regret, arc_regret, producers, inputs, touched_nodes,
-         touched_arcs, status, parent, node_own, dp_users, alpha, beta, frame, x_inf,
-         root) = self._regret_statics
-        heappush, heappop = heapq.heappush, heapq.heappop
-        xs = self._xs
-        if xs:
-            xs.clear()
-        value_of = self._value
-        last = 1       # copies pop one after the other (as in `_update_below`); keys <= 0
-        # The two formulas (`_node_regret`, `_arc_regret`) inline, for plain items.
-        while heap:
-            k = heappop(heap)
-            if k == last:
-                continue
-            last = k
-            item = at_rank[-k]
-            if item < n_nodes:
-                value = 0 if item == root else INF
-                if value:
-                    for a in dp_users[item]:
-                        if arc_regret[a] < value:
-                            value = arc_regret[a]
-                if value == regret[item]:
-                    continue
-                regret[item] = value
-                touched_nodes.add(item)
-                for a in producers[item]:
-                    heappush(heap, -rank[n_nodes + a])
-            else:
-                a = item - n_nodes
-                p = parent[a]
-                if status[p] != OPEN or regret[p] == INF:
-                    value = INF
-                elif frame[item] < 0 and frame[p] < 0:      # both values are their beta
-                    value = INF if beta[item] == INF else \
-                        regret[p] + node_own[p] + beta[item] - beta[p]
-                elif frame[item] >= 0 and frame[item] == frame[p] and beta[item] == INF \
-                        and beta[p] == INF:
-                    # Both shifts of one frame: the frame's value cancels out.
-                    value = INF if alpha[item] == INF or x_inf[frame[item]] else \
-                        regret[p] + node_own[p] + alpha[item] - alpha[p]
-                else:
-                    ab = value_of(item, xs)
-                    value = INF if ab == INF else \
-                        regret[p] + node_own[p] + ab - value_of(p, xs)
-                if value == arc_regret[a]:
-                    continue
-                arc_regret[a] = value
-                touched_arcs.add(a)
-                for i in inputs[a]:
-                    heappush(heap, -rank[i])
-
-    def _regret_seeds(self, changed: list[int], dirty_nodes: Iterable[int],
-                      moved: list[tuple[Chain, int]], inf_moved: list[int]
-                      ) -> list[int]:
-        """The downward pass's heap: the items whose regret may change, as negative ranks
-        (it pops parents first)."""
-        n_nodes, producers, rank = self._n, self._producers, self._rank
-        heap = self._regret_heap        # (empty: every pass pops it to the end)
-        for item in changed:
-            if item < n_nodes:
-                for a in producers[item]:
-                    heap.append(-rank[n_nodes + a])
-            else:
-                heap.append(-rank[item])
-        status, was_open = self._status, self._was_open
-        for n in dirty_nodes:
-            if (status[n] == OPEN) != was_open[n]:
-                was_open[n] = not was_open[n]
-                for a in producers[n]:
-                    heap.append(-rank[n_nodes + a])
-        if moved or inf_moved:
-            block_arcs = self.chains.block_arcs
-            for chain, pos in moved:
-                mixed = chain.mixed
-                if mixed and mixed[-1] >= pos:
-                    for i in mixed[bisect.bisect_left(mixed, pos):]:
-                        heap.extend(-rank[n_nodes + a] for a in block_arcs[chain.nodes[i]])
-            for n in inf_moved:
-                heap.extend(-rank[n_nodes + a] for a in block_arcs.get(n, ()))
-        heapq.heapify(heap)
-        return heap
+        changed, moved, inf_moved = update_below(self, dirty_nodes, dirty_arcs)
+        update_regrets(self, changed, dirty_nodes, moved, inf_moved)
