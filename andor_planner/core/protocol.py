@@ -198,30 +198,8 @@ class ProtocolState:
         for a in arcs:
             if lower[a] is not None:
                 todo.append(lower[a])
-        nodes = dirty_nodes
-        if todo:
-            nodes = set(dirty_nodes)
-            g = self.graph
-            # Upper instances first (smaller ids): a changed one passes its change on to
-            # the instances refining its arcs.
-            heapq.heapify(todo)
-            done: set[int] = set()
-            while todo:
-                inst = heapq.heappop(todo)
-                if inst in done:
-                    continue
-                done.add(inst)
-                upper = self._upper[inst]
-                now = self.arc_enabled(upper) and active[self._arc_instance[upper]]
-                if now == active[inst]:
-                    continue
-                active[inst] = now
-                instance = g.instances[inst]
-                nodes.update(instance.nodes)
-                arcs.update(instance.arcs)
-                for a in instance.arcs:
-                    if lower[a] is not None:
-                        heapq.heappush(todo, lower[a])
+        # (A refined arc changed: rare, and then the lower instances have work to do.)
+        nodes = self._refresh_activity(todo, dirty_nodes, arcs) if todo else dirty_nodes
         status, node_on, of = self.status, self.node_on, self.node_instances
         for n in nodes:
             on = status[n] == FEASIBLE and active[of[n]]
@@ -240,6 +218,35 @@ class ProtocolState:
                 arc_on[a] = on
                 _toggle(self.offered_arcs, a, on)
                 self.toggled_arcs.add(a)
+
+    def _refresh_activity(self, todo: list[int], dirty_nodes: set[int], arcs: set[int]
+                          ) -> set[int]:
+        """Bring the activity of the lower instances in `todo` (and of the ones below
+        them) up to date; add the arcs of every instance whose activity changed to `arcs`,
+        and return the changed nodes with the nodes of those instances."""
+        nodes = set(dirty_nodes)
+        g, lower, active = self.graph, self._lower, self.active
+        # Upper instances first (smaller ids): a changed one passes its change on to
+        # the instances refining its arcs.
+        heapq.heapify(todo)
+        done: set[int] = set()
+        while todo:
+            inst = heapq.heappop(todo)
+            if inst in done:
+                continue
+            done.add(inst)
+            upper = self._upper[inst]
+            now = self.arc_enabled(upper) and active[self._arc_instance[upper]]
+            if now == active[inst]:
+                continue
+            active[inst] = now
+            instance = g.instances[inst]
+            nodes.update(instance.nodes)
+            arcs.update(instance.arcs)
+            for a in instance.arcs:
+                if lower[a] is not None:
+                    heapq.heappush(todo, lower[a])
+        return nodes
 
     def take_changes(self) -> tuple[set[int], set[int]]:
         """The nodes and arcs changed since the last call (for the cost model); brings
