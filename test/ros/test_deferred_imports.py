@@ -1,5 +1,5 @@
 """Modules the node's process imports but never uses are loaded only when used
-(process.defer_unused_imports): numpy, which every ROS service's type support imports, is
+(deferred_imports.defer_unused_imports): numpy, which every ROS service's type support imports, is
 15 MiB of the node's memory and 100 ms of its start-up; rosidl_generator_py's code generator,
 which every message type's support imports, 8 MiB and 45 ms."""
 from __future__ import annotations
@@ -11,7 +11,7 @@ import sys
 import textwrap
 import types
 
-from andor_planner.ros.process import defer_unused_imports, DeferredModule
+from andor_planner.ros.deferred_imports import defer_unused_imports, DeferredModule
 
 #: A pure-Python module of the standard library that nothing in the tests imports.
 SPARE = 'colorsys'
@@ -60,7 +60,7 @@ def test_the_planner_node_process_never_loads_numpy_nor_the_message_generator(tm
         import sys
         import rclpy
         from andor_planner.ros.planner_node import PlannerNode
-        from andor_planner.ros.process import defer_unused_imports, DeferredModule
+        from andor_planner.ros.deferred_imports import defer_unused_imports, DeferredModule
         defer_unused_imports()
         rclpy.init()
         node = PlannerNode(freeze_long_lived=True)
