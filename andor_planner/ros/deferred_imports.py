@@ -1,7 +1,8 @@
 """Imports a node of this package never uses, deferred: `DeferredModule` stands in for such
 a module in `sys.modules` until something reads it, and `defer_unused_imports` puts the
 stand-ins there before ROS starts (what each saves of a node's start-up is said where it is
-named, `UNUSED_IMPORTS` and `PARTLY_USED`). Nothing here imports ROS: it must run before ROS is imported.
+named, `UNUSED_IMPORTS` and `PARTLY_USED`). Nothing here imports ROS: it runs before ROS is
+imported.
 """
 from __future__ import annotations
 

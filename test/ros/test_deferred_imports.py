@@ -1,7 +1,7 @@
 """Modules the node's process imports but never uses are loaded only when used
-(deferred_imports.defer_unused_imports): numpy, which every ROS service's type support imports, is
-15 MiB of the node's memory and 100 ms of its start-up; rosidl_generator_py's code generator,
-which every message type's support imports, 8 MiB and 45 ms."""
+(`deferred_imports.defer_unused_imports`): numpy, which every ROS service's type support
+imports, is 15 MiB of the node's memory and 100 ms of its start-up; rosidl_generator_py's
+code generator, which every message type's support imports, 8 MiB and 45 ms."""
 from __future__ import annotations
 
 import importlib
