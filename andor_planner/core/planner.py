@@ -19,6 +19,7 @@ from .items import (FEASIBLE, HYPERARC, INF, Item, ItemKind, LOWER_LEAVES_MODES,
 from .names import NameResolver
 from .outcomes import Outcome, Rejection, RejectionCode as Code
 from .protocol import ProtocolState
+from .refusals import why_not_failable, why_rejected
 from .view import PlannerView
 
 __all__ = ['Planner', 'Item', 'ItemKind', 'NODE', 'HYPERARC', 'OPEN', 'FEASIBLE', 'SOLVED',
@@ -131,7 +132,7 @@ class Planner(PlannerView):
                 return Outcome.rejected(kind, name, scope, found, agent)
             scope = g.scope_of_node(found) if is_node else g.scope_of_arc(found)
         state = self._state
-        rejection = state.why_rejected(kind, found)
+        rejection = why_rejected(state, kind, found)
         if rejection is not None:
             return Outcome.rejected(kind, name, scope, rejection, agent)
         record = _Accepted(kind, scope, name, agent)
@@ -170,7 +171,7 @@ class Planner(PlannerView):
         if isinstance(found, Rejection):
             return Outcome.rejected(FAILED, name, scope, found, agent)
         item = self.arc_item(found)
-        rejection = self._state.why_not_failable(found)
+        rejection = why_not_failable(self._state, found)
         if rejection is not None:
             return Outcome.rejected(FAILED, name, item.scope, rejection, agent)
         who = agent or self.arc_agent[found]

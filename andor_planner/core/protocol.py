@@ -12,6 +12,7 @@ taking a report back is replaying its log backwards. The nodes and arcs whose st
 are collected in ``dirty_nodes`` / ``dirty_arcs`` for the cost model; from them, after each
 change, the activity of the lower instances and the offered items (kept in file order) are
 brought up to date, so that reading the offered set costs nothing like the graph's size.
+Why a report cannot be accepted is read from this state by `refusals`.
 """
 from __future__ import annotations
 
@@ -22,8 +23,7 @@ from operator import attrgetter, is_not
 from typing import Iterator, Optional
 
 from .graph import TaskGraph
-from .items import LowerLeaves, NODE, Status
-from .outcomes import Rejection, RejectionCode as Code
+from .items import LowerLeaves, Status
 
 
 # Plain ints in the hot paths (an IntEnum compares more slowly than an int).
@@ -326,84 +326,6 @@ class ProtocolState:
         """(child, consuming arc) for a blocked arc: the first child another arc took."""
         c = next(c for c in self.graph.arcs[a].children if self.consumed_by[c] >= 0)
         return c, self.consumed_by[c]
-
-    # ------------------------------------------------------------------------------------
-    # why a report cannot be accepted
-    def why_rejected(self, kind: str, item: int) -> Optional[Rejection]:
-        """None when the item can be reported now, else the rejection."""
-        # What is offered can be reported (the common case: clients report offers).
-        if kind == NODE:
-            return None if self.node_on[item] else self._why_node(item)
-        return None if self.arc_on[item] else self._why_arc(item)
-
-    def _why_node(self, n: int) -> Optional[Rejection]:
-        g = self.graph
-        node = g.nodes[n]
-        if self.status[n] == SOLVED:
-            if self.consumed_by[n] >= 0:
-                return Rejection(Code.CONSUMED, f'node {node.name} is already solved and '
-                                 f'consumed by {g.arcs[self.consumed_by[n]].name}')
-            return Rejection(Code.ALREADY_SOLVED, f'node {node.name} is already solved')
-        if not self.instance_active(node.instance):
-            return self.inactive_rejection(node.instance)
-        if self.status[n] == OPEN:
-            makers = ', '.join(g.arcs[a].name for a in node.producers)
-            return Rejection(Code.NOT_FEASIBLE, f'node {node.name} is not feasible yet: it '
-                             f'is produced by {makers}, and none of them is solved')
-        return None
-
-    def _why_arc(self, a: int) -> Optional[Rejection]:
-        g = self.graph
-        arc = g.arcs[a]
-        if self.arc_solved[a]:
-            return Rejection(Code.ALREADY_SOLVED, f'hyper-arc {arc.name} is already solved')
-        if not self.instance_active(arc.instance):
-            return self.inactive_rejection(arc.instance)
-        if self.blocked[a]:
-            c, by = self.consumer_of_child(a)
-            return Rejection(Code.CONSUMED, f'hyper-arc {arc.name} can no longer run: its '
-                             f'child {g.nodes[c].name} was consumed by {g.arcs[by].name}')
-        parent = self.status[arc.parent]
-        if parent != OPEN:
-            return Rejection(Code.NOT_OFFERED, f'hyper-arc {arc.name} is not offered: its '
-                             f'parent {g.nodes[arc.parent].name} is already '
-                             f'{"solved" if parent == SOLVED else "feasible"}')
-        if self.pending[a]:
-            missing = [g.nodes[c].name for c in arc.children if self.status[c] != SOLVED]
-            return Rejection(Code.NOT_FEASIBLE, f'hyper-arc {arc.name} is not feasible yet: '
-                             'child(ren) ' + ', '.join(missing) + ' not solved')
-        return None
-
-    def why_not_failable(self, a: int) -> Optional[Rejection]:
-        """None when arc a is offered now, so that it can be reported as failed."""
-        arc = self.graph.arcs[a]
-        if self.failed_out(a):
-            agent, reason = self.last_failure[a] or ('', '')
-            return Rejection(Code.BLOCKED, f'hyper-arc {arc.name} is already blocked: it '
-                             f'failed {self.failures[a]} time(s), last by {agent}'
-                             + (f' ({reason})' if reason else ''))
-        rejection = self._why_arc(a)
-        if rejection is None and self.refined[a]:
-            return Rejection(Code.NOT_OFFERED, f'hyper-arc {arc.name} is refined by a lower '
-                             'graph; report the failure of the lower graph\'s hyper-arc')
-        return rejection
-
-    def inactive_rejection(self, inst: int) -> Rejection:
-        g = self.graph
-        scope = g.instances[inst].scope
-        upper = g.instances[inst].upper_arc
-        while upper is not None and g.arcs[upper].instance and not self.instance_active(
-                g.arcs[upper].instance):
-            upper = g.instances[g.arcs[upper].instance].upper_arc
-        arc = g.arcs[upper]
-        if self.arc_solved[upper]:
-            state = 'it is already solved'
-        elif self.blocked[upper] or self.status[arc.parent] != OPEN:
-            state = 'it can no longer run'
-        else:
-            state = 'it is not feasible yet'
-        return Rejection(Code.INACTIVE_INSTANCE, f'graph {scope} is not active: it refines '
-                         f'hyper-arc {arc.name} of {g.scope_of_arc(upper)}, and {state}')
 
     # ------------------------------------------------------------------------------------
     # changes (all logged)
