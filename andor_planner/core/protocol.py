@@ -16,14 +16,13 @@ Why a report cannot be accepted is read from this state by `refusals`.
 """
 from __future__ import annotations
 
-import bisect
-import heapq
 from itertools import repeat
 from operator import attrgetter, is_not
 from typing import Iterator, Optional
 
 from .graph import TaskGraph
 from .items import LowerLeaves, Status
+from .offers import rebuild_offered, refresh_offered
 
 
 # Plain ints in the hot paths (an IntEnum compares more slowly than an int).
@@ -36,7 +35,10 @@ _NODE_CODES = frozenset((_STATUS, _CONSUMED, _FEASIBLE_SET))
 
 
 class ProtocolState:
-    """The mutable protocol state of one run (costs live in `costs.CostModel`)."""
+    """The mutable protocol state of one run (costs live in `costs.CostModel`).
+
+    Its derived part, what is offered (``active``, ``offered_nodes``, ``offered_arcs``,
+    ``node_on``, ``arc_on``, ``toggled_nodes``, ``toggled_arcs``), is kept by `offers`."""
 
     def __init__(self, graph: TaskGraph, arc_agent: tuple[str, ...], *,
                  auto_solve_parents: bool, lower_leaves: str, failures_to_block: int = 1,
@@ -133,7 +135,7 @@ class ProtocolState:
         self.dirty_nodes, self.dirty_arcs = set(), set()
         self._spare_dirty: tuple[set[int], set[int]] = (set(), set())
         self.enabled_changed = set()
-        self._rebuild_offered()
+        rebuild_offered(self)
 
     def _refill(self, name: str, values):
         """The container `name`, created or (if it exists) given these values in place."""
@@ -147,112 +149,11 @@ class ProtocolState:
             existing[:] = values
         return existing
 
-    def _rebuild_offered(self) -> None:
-        """Instance activity and the offered items, from scratch (refilled in place, so
-        that the view can hold on to them)."""
-        g = self.graph
-        refill = self._refill
-        #: Per instance: active (its upper arc, and every one above it, feasible and not
-        #: solved). Derived, kept current after every change.
-        self.active: list[bool] = refill('active', [True] * len(g.instances))
-        for inst in range(1, len(g.instances)):    # upper instances have smaller ids
-            upper = self._upper[inst]
-            self.active[inst] = self.arc_enabled(upper) and self.active[
-                self._arc_instance[upper]]
-        #: The offered nodes and arcs, in file order, and membership by id.
-        self.offered_nodes: list[int] = refill('offered_nodes', sorted(
-            n for n in self.feasible_nodes if self.active[self.node_instances[n]]))
-        self.offered_arcs: list[int] = refill('offered_arcs', sorted(
-            a for a in self.enabled_arcs if self._offered_now(a)))
-        #: Per node and per arc: offered now (what the lists above hold).
-        self.node_on: list[bool] = refill('node_on', [False] * len(g.nodes))
-        for n in self.offered_nodes:
-            self.node_on[n] = True
-        self.arc_on: list[bool] = refill('arc_on', [False] * len(g.arcs))
-        for a in self.offered_arcs:
-            self.arc_on[a] = True
-        #: Items whose offer started or stopped since a reader last took them (the view
-        #: keeps its list of offers with costs from these).
-        self.toggled_nodes: set[int] = refill('toggled_nodes', set())
-        self.toggled_arcs: set[int] = refill('toggled_arcs', set())
-
-    def _offered_now(self, a: int) -> bool:
-        return (a in self.enabled_arcs and self.status[self.arc_parents[a]] == OPEN
-                and not self.refined[a] and self.failures[a] < self.failures_to_block
-                and self.active[self._arc_instance[a]])
-
-    def _refresh_offered(self) -> None:
-        """Bring activity and the offered items up to date after a change. Only changed
-        items are looked at: an arc whose enablement or failures changed is itself marked
-        changed; a changed node may change whether the arcs producing it are offered (its
-        status) and, for refined ones, the activity of their lower instances."""
-        dirty_nodes, dirty_arcs = self.dirty_nodes, self.dirty_arcs
-        if not dirty_nodes and not dirty_arcs and not self.enabled_changed:
-            return
-        producers, lower, active = self.node_producers, self._lower, self.active
-        arcs = dirty_arcs | self.enabled_changed
-        self.enabled_changed.clear()
-        for n in dirty_nodes:
-            arcs.update(producers[n])
-        todo = []
-        for a in arcs:
-            if lower[a] is not None:
-                todo.append(lower[a])
-        # (A refined arc changed: rare, and then the lower instances have work to do.)
-        nodes = self._refresh_activity(todo, dirty_nodes, arcs) if todo else dirty_nodes
-        status, node_on, of = self.status, self.node_on, self.node_instances
-        for n in nodes:
-            on = status[n] == FEASIBLE and active[of[n]]
-            if on != node_on[n]:
-                node_on[n] = on
-                _toggle(self.offered_nodes, n, on)
-                self.toggled_nodes.add(n)
-        arc_on, enabled, parent, refined = (self.arc_on, self.enabled_arcs, self.arc_parents,
-                                            self.refined)
-        failures, limit, arc_instance = self.failures, self.failures_to_block, \
-            self._arc_instance
-        for a in arcs:
-            on = (a in enabled and status[parent[a]] == OPEN and not refined[a]
-                  and failures[a] < limit and active[arc_instance[a]])
-            if on != arc_on[a]:
-                arc_on[a] = on
-                _toggle(self.offered_arcs, a, on)
-                self.toggled_arcs.add(a)
-
-    def _refresh_activity(self, todo: list[int], dirty_nodes: set[int], arcs: set[int]
-                          ) -> set[int]:
-        """Bring the activity of the lower instances in `todo` (and of the ones below
-        them) up to date; add the arcs of every instance whose activity changed to `arcs`,
-        and return the changed nodes with the nodes of those instances."""
-        nodes = set(dirty_nodes)
-        g, lower, active = self.graph, self._lower, self.active
-        # Upper instances first (smaller ids): a changed one passes its change on to
-        # the instances refining its arcs.
-        heapq.heapify(todo)
-        done: set[int] = set()
-        while todo:
-            inst = heapq.heappop(todo)
-            if inst in done:
-                continue
-            done.add(inst)
-            upper = self._upper[inst]
-            now = self.arc_enabled(upper) and active[self._arc_instance[upper]]
-            if now == active[inst]:
-                continue
-            active[inst] = now
-            instance = g.instances[inst]
-            nodes.update(instance.nodes)
-            arcs.update(instance.arcs)
-            for a in instance.arcs:
-                if lower[a] is not None:
-                    heapq.heappush(todo, lower[a])
-        return nodes
-
     def take_changes(self) -> tuple[set[int], set[int]]:
         """The nodes and arcs changed since the last call (for the cost model); brings
         the offered items up to date first. The sets returned are valid until the next
         call (two pairs of sets take turns: no new sets per report)."""
-        self._refresh_offered()
+        refresh_offered(self)
         changed = self.dirty_nodes, self.dirty_arcs
         self.dirty_nodes, self.dirty_arcs = self._spare_dirty
         self.dirty_nodes.clear()
@@ -504,12 +405,3 @@ class ProtocolState:
                 self._put(_STATUS, leaf, FEASIBLE)
                 self._set_add(_FEASIBLE_SET, leaf)
                 self.dirty_nodes.add(leaf)
-
-
-def _toggle(offered: list[int], item: int, on: bool) -> None:
-    """Insert item into, or remove it from, a sorted list of ids."""
-    at = bisect.bisect_left(offered, item)
-    if on:
-        offered.insert(at, item)
-    else:
-        del offered[at]
