@@ -331,11 +331,14 @@ Entry = Union[ReportEntry, FailureEntry, AvailabilityEntry, UndoEntry, ResetEntr
 # entry lines
 class _Field(NamedTuple):
     """One field of an entry: its JSON key (also the entry's attribute), which values a line
-    may hold there, and what a null (or missing) value reads as."""
+    may hold there, and what a null (or missing) value reads as. A `selects` field tells
+    entries apart: a line whose value there is not accepted is an entry this planner does
+    not know, rather than a damaged one."""
 
     key: str
     accepts: Callable[[object], bool]
     null_as: object = None
+    selects: bool = False
 
 
 class _Form(NamedTuple):
@@ -365,7 +368,8 @@ def _flag(value: object) -> bool:
 #: and one that cannot be read damages the journal (what follows would run on the wrong graph).
 _FORMS = (
     _Form('report', ReportEntry,
-          (_Field('kind', (NODE, HYPERARC).__contains__), _Field('graph', _text_or_null),
+          (_Field('kind', (NODE, HYPERARC).__contains__, selects=True),
+           _Field('graph', _text_or_null),
            _Field('name', _text), _Field('agent', _text_or_null)),
           'has a name, graph or agent that is not a string'),
     _Form('failed', FailureEntry,
@@ -404,14 +408,16 @@ def decode_entry(value: dict, line: int, text: str = '') -> Entry:
             raise JournalDamaged(f'journal line {line}: a graph switch that cannot be read '
                                  f'({fault}); what follows it cannot be replayed') from None
     form = _BY_OP.get(op) if isinstance(op, str) else None
-    # A report of a kind this planner does not know is an entry it does not know.
-    if form is None or (op == 'report' and not form.fields[0].accepts(value.get('kind'))):
+    if form is None:
         return UnreadableEntry(excerpt(text), 'is an unknown entry', line)
     fields = {}
+    # (Selecting fields come first in the table: an unknown kind of report is unknown,
+    # whatever its other fields hold.)
     for spec in form.fields:
         found = value.get(spec.key)
         if not spec.accepts(found):
-            return UnreadableEntry(excerpt(text), form.wrong, line)
+            why = 'is an unknown entry' if spec.selects else form.wrong
+            return UnreadableEntry(excerpt(text), why, line)
         fields[spec.key] = spec.null_as if found is None else found
     return form.entry(**fields, line=line)
 
