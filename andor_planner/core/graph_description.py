@@ -17,7 +17,8 @@ from typing import Callable, NamedTuple, Optional, Union
 
 Cost = Union[int, Fraction]
 
-#: A comment: from '#' to the end of its line (only '\n' ends a line, see `tokenize`).
+#: A comment: from '#' to the end of its line (only '\n' ends a line, see
+#: `graph_readers.tokenize`).
 COMMENT = re.compile(r'#[^\n]*')
 
 #: Word numbers: the header's words, a node's first word, and the fields of an arc header
@@ -56,8 +57,8 @@ class WordPlaces:
     """Line and column of a file's words by number, worked out on first use and only as
     far into the file as asked (a file without problems never needs one).
 
-    The same rules as `tokenize`: only '\\n' ends a line, '#' starts a comment, words are
-    separated by whitespace, columns are 1-based."""
+    The same rules as `graph_readers.tokenize`: only '\\n' ends a line, '#' starts a
+    comment, words are separated by whitespace, columns are 1-based."""
 
     def __init__(self, text: str):
         self._text = text
@@ -159,7 +160,7 @@ class GraphDescription:
     arc_first_word: Optional[list[int]] = None
     #: arcs written in the legacy 4-field form (no LOWER word)
     legacy_arcs: frozenset[int] = frozenset()
-    #: set by `check_description` when the file has no error
+    #: set by `graph_checks.check_description` when the file has no error
     indexed: Optional[IndexedGraph] = None
 
     @property
