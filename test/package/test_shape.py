@@ -9,8 +9,6 @@ import os
 
 import pytest
 
-radon_complexity = pytest.importorskip('radon.complexity')
-
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PACKAGE = os.path.join(ROOT, 'andor_planner')
 
@@ -46,7 +44,7 @@ def _functions(blocks):
             yield from _functions(block.closures)
 
 
-def _offenders() -> list[str]:
+def _size_offenders() -> list[str]:
     out = []
     for path, text in _sources():
         lines = len(text.splitlines())
@@ -59,11 +57,22 @@ def _offenders() -> list[str]:
                 if span > limit:
                     out.append(f'{path}:{node.lineno}: class {node.name} of {span} lines '
                                f'(limit {limit})')
-        for block in _functions(radon_complexity.cc_visit(text)):
+    return out
+
+
+def _complexity_offenders(cc_visit) -> list[str]:
+    out = []
+    for path, text in _sources():
+        for block in _functions(cc_visit(text)):
             if block.complexity > COMPLEXITY:
                 out.append(f'{path}:{block.lineno}: {block.fullname} has cyclomatic '
                            f'complexity {block.complexity} (limit {COMPLEXITY})')
     return out
+
+
+def _fail_listing(offenders: list[str]) -> str:
+    return ('rooms too big (split them by concept, see docs/architecture.md):\n  '
+            + '\n  '.join(offenders))
 
 
 def test_the_limits_see_every_module():
@@ -74,8 +83,13 @@ def test_the_limits_see_every_module():
         assert path in paths, f'{path} is named in CLASS_LIMITS but does not exist'
 
 
-def test_no_module_class_or_function_exceeds_its_limit():
-    offenders = _offenders()
-    assert not offenders, (
-        'rooms too big (split by concept, see docs/architecture.md):\n  '
-        + '\n  '.join(offenders))
+def test_no_module_or_class_exceeds_its_lines():
+    offenders = _size_offenders()
+    assert not offenders, _fail_listing(offenders)
+
+
+def test_no_function_exceeds_the_complexity_limit():
+    # Only this check needs radon (scripts/setup_venv.sh installs it).
+    cc_visit = pytest.importorskip('radon.complexity').cc_visit
+    offenders = _complexity_offenders(cc_visit)
+    assert not offenders, _fail_listing(offenders)
