@@ -1,29 +1,18 @@
 """The planner's health as a diagnostic_msgs/DiagnosticStatus (one per /diagnostics message).
 
 What the node counts itself (reports since it started, across reset, undo and graph
-switches) is in `ReportCounts`; the rest is read from the session.
+switches) is in `answers.ReportCounts`; the rest is read from the session.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
 from ..core.session import Session
+from .answers import ReportCounts
 
 
 #: Blocked hyper-arcs named one by one in the diagnostics; the others are counted.
 BLOCKED_LISTED = 10
-
-
-@dataclass(slots=True)
-class ReportCounts:
-    """Reports the node answered since it started: neither undo, reset nor a graph switch
-    takes a count back (replayed journal entries are not counted: this process did not
-    answer them)."""
-
-    accepted: int = 0
-    rejected: int = 0
 
 
 def planner_status(node_name: str, session: Session, graph_file: str, counts: ReportCounts,

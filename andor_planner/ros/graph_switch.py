@@ -35,9 +35,17 @@ from typing import Callable, Optional
 from ..core.file_access import not_regular
 from ..core.graph import TaskGraph
 from ..core.graph_file import MAX_FILE_BYTES
+from ..core.outcomes import Outcome, Rejection, RejectionCode
 from ..core.planner import Planner
 from .parameters import graph_path, LoadedGraph, PlannerConfigError
 
+#: The `source` of the events that say the graph was switched, or that a switch failed.
+GRAPH_SWITCH_SOURCE = 'graph_file'
+#: The `action` of those events.
+GRAPH_SWITCHED = 'graph_switched'
+GRAPH_REFUSED = 'graph_refused'
+#: Why a loaded graph was not switched to: the problems, and the code of the refusal.
+Refusal = tuple[list[str], RejectionCode]
 #: Problems a refused switch names (on ~/events and in the log); the others are counted.
 PROBLEMS_TOLD = 20
 
@@ -49,6 +57,7 @@ class SwitchRequest:
     value: str          # the parameter value asked for
     path: str           # the file it names
     previous: str       # the value graph_file is put back to if the switch fails
+    keeping: str        # the file of the graph in use meanwhile
     started: float      # time.monotonic() when it was accepted
 
 
@@ -59,15 +68,17 @@ class GraphSwitch:
     post-set callback, once the parameter has its new value) starts the loader thread.
     That thread calls `load(value)` (`parameters.load_task_graph` with the node's
     allow_lower_outside), `prepare(graph)` for the planner, then `apply(request, loaded,
-    planner)`, or `refuse(request, problems)` when the graph does not load. The node
-    ends a switch with `finished()`; a refused one first puts the parameter back, and
-    `putting_back(value)` lets that change through the callbacks.
+    planner)`, which switches and returns None, or returns why it could not (problems and
+    a code); then, or when the graph does not load, the switch logs why and calls
+    `refuse(request, event)` with the ``graph_refused`` event to announce.
+    The node ends a refused switch with `finished()` once it has put the parameter back
+    (`putting_back(value)` lets that change through the callbacks).
     """
 
     def __init__(self, load: Callable[[str], LoadedGraph],
                  prepare: Callable[[TaskGraph], Planner],
-                 apply: Callable[[SwitchRequest, LoadedGraph, Planner], None],
-                 refuse: Callable[[SwitchRequest, list[str]], None],
+                 apply: Callable[[SwitchRequest, LoadedGraph, Planner], Optional[Refusal]],
+                 refuse: Callable[[SwitchRequest, Outcome], None],
                  log: Callable[[str], None]):
         self._load_graph, self._prepare = load, prepare
         self._apply, self._refuse = apply, refuse
@@ -82,9 +93,10 @@ class GraphSwitch:
         """The switch under way (loading, or being put back), if any."""
         return self._request
 
-    def request(self, value: str, previous: str) -> Optional[str]:
-        """Reserve a switch to the graph `value` names; None when accepted, else why not
-        (a sentence for the parameter reply: nothing of the file is read)."""
+    def request(self, value: str, previous: str, keeping: str) -> Optional[str]:
+        """Reserve a switch to the graph `value` names (`previous`: graph_file's value,
+        `keeping`: the file of the graph in use); None when accepted, else why not (a
+        sentence for the parameter reply: nothing of the file is read)."""
         with self._lock:
             busy = self._request
             if busy is not None:
@@ -98,8 +110,37 @@ class GraphSwitch:
             refusal = cannot_be_a_graph_file(path)
             if refusal is not None:
                 return refusal
-            self._request = SwitchRequest(value, path, previous, time.monotonic())
+            self._request = SwitchRequest(value, path, previous, keeping, time.monotonic())
             return None
+
+    def check(self, value: str, current: str, keeping: str) -> Optional[str]:
+        """The set-parameters check of a new graph_file `value` (`current`: the value it
+        has, `keeping`: the file of the graph in use): None when it may be set (a switch
+        is reserved, or it puts back a refused switch's value), else the reply's reason
+        (logged)."""
+        if self.putting_back(value):
+            return None
+        try:
+            refusal = self.request(value, current, keeping)
+        except Exception as err:  # noqa: B902 - a bug must not take the node down
+            self._log(traceback.format_exc())
+            return f'internal error: {err}'
+        if refusal is None:
+            return None
+        reason = f'graph_file {value!r} refused, keeping {keeping}: {refusal}'
+        self._log(reason)
+        return reason
+
+    def set_to(self, value: str, keeping: str, inform: Callable[[str], None]) -> None:
+        """graph_file has taken `value` (after `check`): load the reserved switch (saying
+        so through `inform`), or end a put-back."""
+        request = self.loading
+        if self.putting_back(value):
+            self.finished()
+        elif request is not None:
+            inform(f'graph_file: loading {request.path} off the executor; the node stays '
+                   f'on {keeping} until it is ready')
+            self.start()
 
     def start(self) -> None:
         """Load the reserved switch on a thread of its own (a daemon: SIGTERM does not
@@ -124,14 +165,25 @@ class GraphSwitch:
             self._end_refused(request, [f'internal error while loading: '
                                         f'{type(err).__name__}; see the node log'])
             return
-        if not self._stopping:
-            self._apply(request, loaded, planner)
+        if self._stopping:
+            return
+        refusal = self._apply(request, loaded, planner)
+        if refusal is None:
+            self.finished()
+        else:
+            self._end_refused(request, *refusal)
 
-    def _end_refused(self, request: SwitchRequest, problems: list[str]) -> None:
+    def _end_refused(self, request: SwitchRequest, problems: list[str],
+                     code: RejectionCode = RejectionCode.GRAPH_ERROR) -> None:
         if self._stopping:
             return
         self.refused()
-        self._refuse(request, problems)
+        # The problems quote at most a token of a graph file, nothing of any other file.
+        reason = (f'graph_file {request.path} not loaded, keeping {request.keeping}:\n'
+                  + '\n'.join(problems))
+        self._log(reason)
+        self._refuse(request, Outcome.rejected(GRAPH_REFUSED, request.path, None,
+                                               Rejection(code, reason)))
 
     def refused(self) -> None:
         """The switch will not happen: from now on only putting the parameter back is let
@@ -155,6 +207,13 @@ class GraphSwitch:
     def stop(self) -> None:
         """The node is stopping: a load that ends now changes nothing."""
         self._stopping = True
+
+
+def switched_event(loaded: LoadedGraph) -> Outcome:
+    """The event that says the node switched to `loaded`."""
+    top = loaded.graph.top.scope
+    return Outcome(True, GRAPH_SWITCHED, loaded.path, top,
+                   f'switched to graph {top} from {loaded.path}; starting over on it')
 
 
 def cannot_be_a_graph_file(path: str) -> Optional[str]:

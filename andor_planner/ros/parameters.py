@@ -2,20 +2,32 @@
 
 `PARAMETERS` is what the node declares (and what config/planner.yaml and
 docs/ros_interface.md list); `load_task_graph` and `load_agent_config` turn the values into
-core objects or raise `PlannerConfigError` with every problem, each a line a user can act on.
+core objects or raise `PlannerConfigError` with every problem, each a line a user can act on;
+`declare_and_load` does both for a node at start-up, `open_session` makes its session, and
+`apply_run_time` applies the
+parameters that change while the node runs (graph_file aside: see graph_switch.py).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 import os
-from typing import Optional
+from typing import Callable, Optional, TYPE_CHECKING
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 from ..core.agents import agent_config, AgentConfig, AgentsFileError
-from ..core.graph import check_graph, TaskGraph
+from ..core.graph import check_graph, load_graph, TaskGraph
+from ..core.planner import LOWER_LEAVES_MODES
 from ..core.problems import AndOrError
+from ..core.session import Session
+from .node_log import graph_warnings
 from .share import find_share_directory, ShareNotFoundError
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from .state_out import StateOutput
 
 DEFAULT_HUMAN_SUFFIX = '_human'
 DEFAULT_HUMAN_AGENT = 'human'
@@ -153,3 +165,82 @@ PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
     'diagnostics_period': (1.0, _descriptor(
         'Seconds between two messages on /diagnostics.', float_range=(0.1, 60.0))),
 }
+
+
+def declare_and_load(node: 'Node', graph_loader: Callable[[str, bool], LoadedGraph]
+                     ) -> tuple[AgentConfig, LoadedGraph]:
+    """Declare `PARAMETERS` on `node` and load the agents and the graph they name; raise
+    PlannerConfigError with every problem found, not just the first (a value rclpy
+    refuses is reported, and its default declared so the others can be checked)."""
+    from rclpy.exceptions import ParameterException     # ROS only where a node exists
+    problems: list[str] = []
+    for name, (default, descriptor) in PARAMETERS.items():
+        try:
+            node.declare_parameter(name, default, descriptor)
+        except ParameterException as err:
+            problems.append(f'parameter {name}: {err}')
+            node.declare_parameter(name, default, descriptor, ignore_override=True)
+
+    def value(name: str):
+        return node.get_parameter(name).value
+    if value('lower_leaves') not in LOWER_LEAVES_MODES:
+        problems.append(f'parameter lower_leaves: {value("lower_leaves")!r} is not one of '
+                        + ', '.join(LOWER_LEAVES_MODES))
+    agents = loaded = None
+    try:
+        agents = load_agent_config(value('agents_file'), value('human_suffix'),
+                                   value('human_agent'), value('robot_agent'))
+    except PlannerConfigError as err:
+        problems += err.lines
+    try:
+        loaded = graph_loader(value('graph_file'), value('allow_lower_outside'))
+    except PlannerConfigError as err:
+        problems += err.lines
+    if problems:
+        raise PlannerConfigError(problems)
+    return agents, loaded
+
+
+def open_session(node: 'Node', agents: AgentConfig,
+                 loaded: LoadedGraph) -> tuple[Session, LoadedGraph]:
+    """The session the node's parameters ask for, resumed from the journal, and the graph
+    it is on: `loaded`, or the one the journal's run had switched to at run time; then
+    graph_file is set to name that one, so the parameter always says which graph the node
+    is on. Logs the graph's warnings and the replay. Raises JournalLocked when another
+    planner holds the journal."""
+    def value(name: str):
+        return node.get_parameter(name).value
+    allow_outside = value('allow_lower_outside')
+    log = node.get_logger()
+    session = Session(loaded.graph, agents, auto_solve_parents=value('auto_solve_parents'),
+                      lower_leaves=value('lower_leaves'),
+                      failures_to_block=value('failures_to_block'),
+                      journal_file=value('journal_file') or None, log=log.warning,
+                      graph_loader=lambda path: load_graph(path, allow_outside=allow_outside))
+    for line in graph_warnings(session.graph, agents):
+        log.warning(line)
+    if session.replayed:
+        log.info(f'resumed from the journal: {session.replayed} entries replayed')
+    graph = session.graph
+    if graph is loaded.graph:
+        return session, loaded
+    from rclpy.parameter import Parameter       # ROS only where a node exists
+    node.set_parameters([Parameter('graph_file', value=graph.path)])
+    log.warning(f'graph_file is now {graph.path}, the graph the journal\'s run had '
+                f'switched to, not {loaded.path} from the command line')
+    return session, LoadedGraph(graph, graph.path, 'the journal (the run had switched to it)')
+
+
+def apply_run_time(parameters: list['Parameter'], state: 'StateOutput',
+                   diagnostics_period: Callable[[float], None]) -> None:
+    """Apply the set parameters that take effect at once (rclpy checked their types and
+    ranges against the descriptors): the state's periods and DOT, the diagnostics'
+    period (`diagnostics_period(seconds)` restarts its timer)."""
+    values = {parameter.name: parameter.value for parameter in parameters}
+    if 'publish_dot' in values:
+        state.publish_dot()
+    for name in ('publish_period', 'dot_period', 'progress_period'):
+        if name in values:
+            setattr(state, name, values[name])
+    if 'diagnostics_period' in values:
+        diagnostics_period(values['diagnostics_period'])
