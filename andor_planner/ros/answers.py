@@ -17,12 +17,19 @@ cell. The node says so once in its log, and goes on; that subscriber may then mi
 answers (and, as DDS tells only whether all have acknowledged, so may the others while
 it is silent).
 
-A slow subscriber is not a hung one. A wait lasts as long as the slowest subscriber takes
-to make room for a window, so the window adapts: it starts at `FIRST_WINDOW`, and after
-each wait it is sized so that the next wait would take about a third of `patience` at the
-pace the last one showed (at most four times larger at once, never beyond the writer's
-safe `window` nor below `SMALLEST_WINDOW`). A fast subscriber soon has the full window; a
-slow one gets small windows, each acknowledged well within `patience`, and loses nothing.
+A slow subscriber is not a hung one, and DDS says only whether all subscribers have
+acknowledged everything: a wait lasts as long as the slowest takes to make room for the
+answers sent since the last one. With one window of 9000, a live subscriber taking fewer
+than 900 answers a second (a loaded machine) outlasted the patience, was given up on, and
+lost answers as the writer ran ahead of it (a CI run: 21 707 of 22 000). So the window
+adapts. It starts at `FIRST_WINDOW`, small enough for a subscriber taking 100 answers a
+second to make room for it within the patience. A wait that ends quickly proves only that
+the subscribers had room (a keep-all reader holds thousands it has not taken: its pace is
+hidden until it is full); once more answers than any reader holds (`PROOF`) were
+acknowledged in quick waits, the pace is proven and the window doubles, up to the writer's
+safe `window`. A slow wait shows the pace: the next window is what that pace takes in
+`WAIT_AIM` of the patience (at most `FIRST_WINDOW`, at least `SMALLEST_WINDOW`), and the
+proof starts over.
 
 No ROS here: the node hands the channel a function that sends and one that waits for the
 acknowledgements; the clock is injectable, so the rule is tested without DDS.
@@ -42,16 +49,21 @@ from .node_log import RejectionLog
 #: Seconds of one wait for acknowledgements, between two looks at whether the node is
 #: stopping (SIGTERM must end a node that waits).
 WAIT_SLICE = 0.1
-#: The window before any wait has shown the subscribers' pace: a subscriber taking 100
-#: answers a second has room for it within the patience.
+#: The window while the subscribers' pace is not known: one taking 100 answers a second
+#: makes room for it within the node's patience of 10 s.
 FIRST_WINDOW = 1000
 #: The smallest window: the node gives up on a subscriber only when it takes fewer than
 #: SMALLEST_WINDOW / patience answers a second (10/s with the node's 10 s).
 SMALLEST_WINDOW = 100
-#: A wait is aimed at this share of the patience: margin for a subscriber that slows.
+#: A wait at most this long (s) is quick: a heartbeat or two (50 ms with the node's
+#: profiles), the subscribers had room.
+QUICK_WAIT = 0.5
+#: Answers acknowledged in quick waits after which the subscribers' pace is proven: more
+#: than the deepest reader holds (interface.EVENTS_QUEUE_DEPTH; Fast DDS's default: 5000).
+PROOF = 10_000
+#: A slow wait's next window is aimed at this share of the patience: margin for a
+#: subscriber that slows down further.
 WAIT_AIM = 1 / 3
-#: The most a window grows after one wait.
-MOST_GROWTH = 4
 
 
 class AnswerChannel:
@@ -88,6 +100,7 @@ class AnswerChannel:
         self.waiting = False
         self._gave_up = False
         self._told_waiting = False
+        self._proven = 0
 
     @property
     def has_room(self) -> bool:
@@ -138,11 +151,15 @@ class AnswerChannel:
         self._unconfirmed = 0
 
     def _resize(self, took: float) -> None:
-        """The next window: what the subscribers' last pace acknowledges in WAIT_AIM of
-        the patience."""
-        aimed = self._patience * WAIT_AIM
-        size = self.window * MOST_GROWTH if took <= 0 else int(self.window * aimed / took)
-        self.window = max(SMALLEST_WINDOW, min(size, self.window * MOST_GROWTH, self._most))
+        """The next window, after a wait that was acknowledged in `took` seconds."""
+        if took <= QUICK_WAIT:
+            self._proven += self.window
+            if self._proven > PROOF:
+                self.window = min(self.window * 2, self._most)
+            return
+        self._proven = 0
+        paced = int(self.window * self._patience * WAIT_AIM / took)
+        self.window = max(SMALLEST_WINDOW, min(paced, FIRST_WINDOW, self._most))
 
 
 @dataclass(slots=True)
