@@ -62,6 +62,7 @@ from .share import find_share_directory, ShareNotFoundError
 from .state_out import StateOutput
 from .wire import message_excerpt, report_payload
 
+# MAX_BATCH and OFFERED_LOGGED are the node's figures too: tests size their bursts by them.
 __all__ = ['main', 'MAX_BATCH', 'OFFERED_LOGGED', 'PlannerNode']
 
 #: Seconds a thread holds the interpreter before another may run (Python's default: 0.005).

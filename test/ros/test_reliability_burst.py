@@ -6,10 +6,11 @@ The node runs as a subprocess, as a user runs it, with a journal. This process s
 burst from a writer deep enough to hold all of it (what docs/reliability.md asks of a
 client that must lose nothing) and listens with a keep-all subscriber that shares its
 interpreter with three service callers, so it takes the answers more slowly than the node
-gives them: the case in which a review counted 3346 answers lost. Each report names
-something no other report names (most are names the graph does not have; one in eight is
-an item of the table, whose verdict depends on how the resets and undos raced it), so each
-answer is matched to its report. At the end the node's state is the journal's.
+gives them: the case in which a review counted 3346 answers lost, and in which the node,
+with one window of 9000 answers, gave up on this live subscriber (answers.py). Each report
+names something no other report names (most are names the graph does not have; one in
+eight is an item of the table, whose verdict depends on how the resets and undos raced
+it), so each answer is matched to its report. At the end the node's state is the journal's.
 """
 from __future__ import annotations
 
@@ -115,9 +116,16 @@ def test_a_burst_of_22000_reports_is_answered_one_for_one(tmp_path):
                 for topic, payload in reports:
                     reporter.writers[topic].publish(String(data=payload))
 
+                counted = [0, 0]    # events looked at, answers to reports among them
+
                 def answered() -> int:
-                    return sum(e['source'] in (TOPIC['node'], TOPIC['hyperarc'])
-                               for e in log.events)
+                    # Counted as they come, not all again at every event: the subscriber's
+                    # callback waits for this lock meanwhile (at 20 000 events that cost
+                    # 2 ms an event, and slowed the subscriber to 50 answers a second).
+                    for event in log.events[counted[0]:]:
+                        counted[1] += event['source'] in (TOPIC['node'], TOPIC['hyperarc'])
+                    counted[0] = len(log.events)
+                    return counted[1]
                 with log.changed:
                     done = log.changed.wait_for(lambda: answered() >= REPORTS, BURST_TIMEOUT)
                 assert done, (f'{answered()} of {REPORTS} reports answered; the node says '
@@ -174,5 +182,8 @@ def test_a_burst_of_22000_reports_is_answered_one_for_one(tmp_path):
                   f'times, {values["answer_wait_seconds"]} s')
         assert node.stop() == 0
         assert 'Traceback' not in node.log()
+        # A slow subscriber is not a stuck one: given up on, it would miss answers once the
+        # writer ran more than its depth ahead (what a CI run saw: 21 707 of 22 000).
+        assert 'has not acknowledged the answers' not in node.log(), node.log()
     finally:
         node.close()
