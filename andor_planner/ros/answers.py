@@ -22,7 +22,7 @@ acknowledged everything: a wait lasts as long as the slowest takes to make room 
 answers sent since the last one. With one window of 9000, a live subscriber taking fewer
 than 900 answers a second (a loaded machine) outlasted the patience, was given up on, and
 lost answers as the writer ran ahead of it (a CI run: 21 707 of 22 000). So the window
-adapts. It starts at `FIRST_WINDOW`, small enough for a subscriber taking 100 answers a
+adapts. It starts at `FIRST_WINDOW`, small enough for a subscriber taking 25 answers a
 second to make room for it within the patience. A wait that ends quickly proves only that
 the subscribers had room (a keep-all reader holds thousands it has not taken: its pace is
 hidden until it is full); once more answers than any reader holds (`PROOF`) were
@@ -49,12 +49,13 @@ from .node_log import RejectionLog
 #: Seconds of one wait for acknowledgements, between two looks at whether the node is
 #: stopping (SIGTERM must end a node that waits).
 WAIT_SLICE = 0.1
-#: The window while the subscribers' pace is not known: one taking 100 answers a second
-#: makes room for it within the node's patience of 10 s.
-FIRST_WINDOW = 1000
+#: The window while the subscribers' pace is not known: one taking 25 answers a second
+#: makes room for it within the node's patience of 10 s (with 1000, a test's subscriber
+#: sharing two loaded cores fell below 100 a second and was given up on).
+FIRST_WINDOW = 250
 #: The smallest window: the node gives up on a subscriber only when it takes fewer than
-#: SMALLEST_WINDOW / patience answers a second (10/s with the node's 10 s).
-SMALLEST_WINDOW = 100
+#: SMALLEST_WINDOW / patience answers a second (5/s with the node's 10 s).
+SMALLEST_WINDOW = 50
 #: A wait at most this long (s) is quick: a heartbeat or two (50 ms with the node's
 #: profiles), the subscribers had room.
 QUICK_WAIT = 0.5

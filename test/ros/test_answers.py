@@ -91,13 +91,14 @@ class Cell:
             self.advance(1.0)
 
 
-@pytest.mark.parametrize('rate', [1000, 300, 100])
-def test_a_slow_live_subscriber_gets_every_answer_of_a_long_burst(rate):
+@pytest.mark.parametrize('rate, count', [(1000, 22_000), (300, 22_000), (100, 22_000),
+                                         (30, 8000)])
+def test_a_slow_live_subscriber_gets_every_answer_of_a_long_burst(rate, count):
     cell = Cell(rate)
     channel = cell.channel()
-    cell.burst(channel, 22_000)
+    cell.burst(channel, count)
     cell.drain()
-    assert cell.lost == 0 and cell.got == list(range(22_000))
+    assert cell.lost == 0 and cell.got == list(range(count))
     assert cell.warnings == [], 'a slow subscriber is not a hung one'
     assert channel.waits > 0
 
@@ -123,7 +124,7 @@ def test_a_fast_subscriber_has_the_whole_window_once_its_pace_is_proven():
     assert channel.window == FIRST_WINDOW, 'quick waits prove only that it had room'
     cell.burst(channel, 30_000)
     assert channel.window == WINDOW and cell.lost == 0 and cell.warnings == []
-    assert channel.waits <= 16
+    assert channel.waits <= answers.PROOF // FIRST_WINDOW + 8
     assert channel.waited <= channel.waits * HEARTBEAT + 1e-6
 
 
@@ -141,12 +142,12 @@ def test_a_stuck_subscriber_holds_the_node_back_once_for_the_patience():
 
 
 def test_the_window_shrinks_to_the_pace_of_a_slow_subscriber():
-    cell = Cell(200)
+    cell = Cell(20)
     channel = cell.channel()
-    cell.burst(channel, 12_000)
-    # 200 answers a second: a third of the patience is about 670 answers.
+    cell.burst(channel, 7000)
+    # 20 answers a second: a third of the patience is about 67 answers.
     assert SMALLEST_WINDOW <= channel.window < FIRST_WINDOW
-    assert abs(channel.window - 200 * PATIENCE / 3) < 150
+    assert abs(channel.window - 20 * PATIENCE / 3) < 20
     assert cell.lost == 0 and cell.warnings == []
 
 
