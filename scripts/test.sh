@@ -1,7 +1,18 @@
 #!/usr/bin/env bash
 # The test command: sets everything up from nothing, then runs the whole suite.
-# Extra arguments go to pytest (e.g. scripts/test.sh -k golden).
+# Extra arguments go to pytest (e.g. scripts/test.sh -k golden, scripts/test.sh -m ros).
+# --fast: the tier that starts no ROS and no browser and leaves out the slow tests,
+# -m "not ros and not browser and not slow" (docs/testing.md names the tiers).
 set -euo pipefail
+FAST_TIER='not ros and not browser and not slow'
+args=()
+for arg in "$@"; do
+    if [ "$arg" = --fast ]; then
+        args+=(-m "$FAST_TIER")
+    else
+        args+=("$arg")
+    fi
+done
 here="$(cd "$(dirname "$0")/.." && pwd)"
 venv="$("$here/scripts/setup_venv.sh")"
 # Nothing leaves this machine; each test process also takes its own ROS_DOMAIN_ID.
@@ -12,7 +23,7 @@ export ROS_LOG_DIR="$log_dir/ros"
 report="$log_dir/junit.xml"
 cd "$here"
 status=0
-"$venv/bin/python" -m pytest -p no:cacheprovider --junitxml="$report" "$@" || status=$?
+"$venv/bin/python" -m pytest -p no:cacheprovider --junitxml="$report" ${args[@]+"${args[@]}"} || status=$?
 # A run that executes no test is a failure, whatever pytest says.
 ran="$("$venv/bin/python" - "$report" <<'PY'
 import sys
