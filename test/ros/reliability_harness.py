@@ -14,6 +14,7 @@ import json
 import signal
 import subprocess
 import threading
+import time
 from typing import Optional
 
 from rcl_interfaces.msg import Log
@@ -29,6 +30,12 @@ from ros_harness import (localhost_ros, LocalhostRos, ros_environment,  # noqa: 
                          unique_namespace)
 
 STOP_TIMEOUT = 20.0
+#: How long a node's process may take to start (Python, rclpy, the graph, the first
+#: publication): about a second here, many on a machine loaded with other test runs.
+#: Discovery is waited for after it, with the harness's TIMEOUT.
+START_TIMEOUT = 120.0
+#: The line planner_node logs once its first state is published.
+READY = 'ready: first state published'
 
 
 class EventLog(Node):
@@ -106,6 +113,19 @@ class PlannerProcess:
                             encoding='utf-8')
         self.process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
                                         stderr=self._stderr, start_new_session=True)
+
+    def wait_ready(self, timeout: float = START_TIMEOUT) -> None:
+        """Wait until the process says it is up (its log is a file: nothing to wait on
+        but its contents, so it is looked at again every 50 ms); fail at once if it
+        ended."""
+        deadline = time.monotonic() + timeout
+        while READY not in self.log():
+            code = self.process.poll()
+            assert code is None, f'{self.planner} ended with {code} before it was ready:\n' \
+                f'{self.log()}'
+            assert time.monotonic() < deadline, \
+                f'{self.planner} not ready within {timeout} s:\n{self.log()}'
+            time.sleep(0.05)
 
     def log(self) -> str:
         self._stderr.flush()

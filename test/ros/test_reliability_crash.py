@@ -64,6 +64,17 @@ def assert_journal_kept_what_was_shown(probe: Probe, top: str, journal: str) -> 
             'answered as accepted, then lost'
 
 
+def connected_probe(ros: LocalhostRos, node: PlannerProcess, what: str) -> Probe:
+    """A probe of the node, once it has met the node (the failure names the life and
+    carries the node's log: whether it published, and what it heard)."""
+    try:
+        return ros.probe(node.planner)
+    except AssertionError as error:
+        raise AssertionError(f'{what}: {error}\nthe node {node.planner}, pid '
+                             f'{node.process.pid}, running: {node.process.poll() is None}, '
+                             f'domain {node.domain}:\n{node.log()}') from error
+
+
 def without_revision(doc: dict) -> dict:
     """Revisions count changes since a node started; the state is everything else."""
     return {key: value for key, value in doc.items() if key != 'revision'}
@@ -149,7 +160,10 @@ def test_sigkill_at_random_points_and_restart_resumes_from_the_journal(tmp_path)
             node = PlannerProcess(tmp_path, env, unique_namespace('crash'),
                                   {'graph_file': top, 'journal_file': journal})
             try:
-                probe = ros.probe(node.planner)
+                # Start-up first (its time is the machine's load), then discovery: a
+                # probe that never meets the node says so with the node's own log.
+                node.wait_ready()
+                probe = connected_probe(ros, node, f'life {life}')
                 planner = journal_state(top, journal)
                 assert_node_shows(probe, planner, f'life {life}, after the restart')
                 log = node.log()
@@ -226,7 +240,8 @@ def test_sigkill_across_resets_and_a_graph_switch_resumes_what_was_published(tmp
         nonlocal shown
         node = PlannerProcess(tmp_path, env, unique_namespace('segments'), command_line)
         try:
-            probe = ros.probe(node.planner)
+            node.wait_ready()
+            probe = connected_probe(ros, node, 'a life')
             planner = resumed_from(journal)
             restarted = settled(probe, planner, 'after the restart')
             if shown is not None:
@@ -277,7 +292,8 @@ def test_sigkill_across_resets_and_a_graph_switch_resumes_what_was_published(tmp
         shown_before_the_switch = shown
         node = PlannerProcess(tmp_path, env, unique_namespace('segments'), command_line)
         try:
-            probe = ros.probe(node.planner)
+            node.wait_ready()
+            probe = connected_probe(ros, node, 'the last life')
             planner = resumed_from(journal)
             restarted = settled(probe, planner, 'after the switch in flight')
             if read_journal(journal).graph.file == first:
