@@ -11,6 +11,8 @@ import sys
 import textwrap
 import types
 
+import pytest
+
 from andor_planner.ros.deferred_imports import defer_unused_imports, DeferredModule
 
 #: A pure-Python module of the standard library that nothing in the tests imports.
@@ -52,6 +54,7 @@ def test_loaded_or_missing_modules_are_left_alone():
     assert 'andor_no_such_module' not in sys.modules
 
 
+@pytest.mark.ros    # a child process that initialises ROS
 def test_the_planner_node_process_never_loads_numpy_nor_the_message_generator(tmp_path):
     """The node as `main` makes it (services, parameters, the first publication): numpy
     and rosidl_generator_py's code generator (with its IDL parser, lark) are imported by
