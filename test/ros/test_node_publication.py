@@ -98,14 +98,21 @@ def play(probe, expected: Session, steps: int, follower: Follower) -> None:
 def assert_deltas_rebuild_documents(follower: Follower) -> None:
     """From the first document, the deltas in turn give every document the node sent
     since (a latched subscription of depth 1 may have skipped some of those: each one
-    received is among the documents rebuilt), and the last."""
+    received is among the documents rebuilt), and the last. A publication's document and
+    its delta travel on two topics: the delta of the last document may still be on its way,
+    so that one is waited for."""
+    def rebuilt_from(documents: list[dict], deltas: list[dict]) -> list[dict]:
+        doc, rebuilt = documents[0], []
+        for delta in deltas:
+            doc = apply_delta(doc, delta)
+            rebuilt.append(doc)
+        return rebuilt
+
+    follower.wait_for(lambda: rebuilt_from(follower.documents, follower.deltas)[-1:]
+                      == follower.documents[-1:], 'the delta of the last ~/feasible')
     with follower.changed:
         documents, deltas = list(follower.documents), list(follower.deltas)
-    doc = documents[0]
-    rebuilt = []
-    for delta in deltas:
-        doc = apply_delta(doc, delta)
-        rebuilt.append(doc)
+    rebuilt = rebuilt_from(documents, deltas)
     assert rebuilt[-1] == documents[-1]
     for received in documents[1:]:
         assert received in rebuilt, f'document of revision {received["revision"]}'
