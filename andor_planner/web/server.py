@@ -33,12 +33,14 @@ from urllib.parse import urlsplit
 
 from aiohttp import web, WSCloseCode
 
+from ..core.reports import MAX_REPORT_BYTES
 from .picture import draw, Picture
 
 REPORT_KINDS = ('node', 'hyperarc', 'failed')
 #: The longest a POST waits for the planner's answer.
 ANSWER_TIMEOUT = 10.0
-MAX_BODY_BYTES = 64 * 1024
+#: A request body may be as long as a report may be (the planner refuses longer ones).
+MAX_BODY_BYTES = MAX_REPORT_BYTES
 _MAX_TEXT = 512
 _STATIC = {'dashboard.css': 'text/css', 'common.js': 'text/javascript',
            'dashboard.js': 'text/javascript', 'agent.js': 'text/javascript',

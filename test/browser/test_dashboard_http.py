@@ -14,7 +14,7 @@ import urllib.error
 
 import pytest
 
-from andor_planner.web.server import is_loopback, server_token
+from andor_planner.web.server import is_loopback, MAX_BODY_BYTES, server_token
 
 from dashboard_harness import Cell, entry_point, get_json, post_json, TIMEOUT, wait_until
 
@@ -118,8 +118,8 @@ def test_undo_and_reset_go_through_the_planners_services(cell):
     (('{"kind": "node", "name": "%s"}' % ('x' * 600)).encode(), 'application/json', 400,
      'longer than 512'),
     (b'{"kind": "node", "name": "Plate_initialPose"}', 'text/plain', 415, 'application/json'),
-    (b'{"kind": "node", "name": "%s"}' % (b'x' * 70000), 'application/json', 413,
-     'body size 65536 exceeded'),
+    (b'{"kind": "node", "name": "%s"}' % (b'x' * (MAX_BODY_BYTES + 10)), 'application/json',
+     413, f'body size {MAX_BODY_BYTES} exceeded'),
 ])
 def test_bad_requests_get_a_clear_error_and_change_nothing(cell, body, content_type, status,
                                                            error):
