@@ -13,7 +13,8 @@ import threading
 
 import pytest
 
-from andor_planner.core.planner import Planner
+from andor_planner.core.graph import load_graph
+from andor_planner.core.planner import HYPERARC, NODE, Planner
 
 #: The shipped default graph.
 SHIPPED = os.path.join(os.path.dirname(__file__), '..', '..', 'graphs', 'TableAssembly.txt')
@@ -47,6 +48,22 @@ SHARED = '''
     h3 1 b 1 -
     c
 '''
+
+
+#: The shipped example's first lower graph (the first leg's connection).
+LEG1 = 'TableAssembly:h1:ConnectLegPlate'
+
+
+def blocked_and_away() -> Planner:
+    """The shipped example with the plate placed, the first leg's h2 failed (blocked) and
+    the human away: a state that every picture must show as such."""
+    planner = Planner(load_graph(SHIPPED))
+    for kind, name in [(NODE, 'Plate_initialPose'), (NODE, 'Leg1_initialPose'),
+                       (HYPERARC, 'h0'), (NODE, 'Plate_assemblyPose')]:
+        assert planner.report(kind, name).accepted
+    assert planner.report_failure('h2', LEG1, reason='grasp slipped').accepted
+    assert planner.set_availability('human', False, 'on a call').accepted
+    return planner
 
 
 def write_file(folder, name: str, text: str) -> str:

@@ -18,7 +18,7 @@ from andor_planner.core.dot import STATE_COLOURS, to_dot
 from andor_planner.core.graph import load_graph
 from andor_planner.core.planner import HYPERARC, NODE, Planner
 
-from planner_snapshots import write_file
+from planner_snapshots import blocked_and_away, write_file
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 EXAMPLE = os.path.join(ROOT, 'graphs', 'TableAssembly.txt')
@@ -115,12 +115,7 @@ def test_names_with_quotes_and_backslashes_are_drawn_as_written(tmp_path):
 
 
 def test_blocked_arcs_and_absent_agents_are_drawn_as_such():
-    planner = Planner(load_graph(EXAMPLE))
-    for kind, name in [(NODE, 'Plate_initialPose'), (NODE, 'Leg1_initialPose'),
-                       (HYPERARC, 'h0'), (NODE, 'Plate_assemblyPose')]:
-        assert planner.report(kind, name).accepted
-    assert planner.report_failure('h2', LEG1, reason='grasp slipped').accepted
-    assert planner.set_availability('human', False, 'on a call').accepted
+    planner = blocked_and_away()
     drawn = groups(render_svg(to_dot(planner)))
     failed = drawn[f'hyperarc:{LEG1}:h2']
     assert 'state-blocked' in failed.get('class')

@@ -24,6 +24,8 @@ from andor_planner.core.graph_document import (graph_document, graph_state_docum
 from andor_planner.core.planner import FEASIBLE, HYPERARC, NODE, Planner, SOLVED
 from andor_planner.web.picture import draw, fold, picture_dot, read_documents
 
+from planner_snapshots import blocked_and_away
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 EXAMPLE = os.path.join(ROOT, 'graphs', 'TableAssembly.txt')
 LEG1 = 'TableAssembly:h1:ConnectLegPlate'
@@ -149,12 +151,7 @@ def test_the_picture_gives_every_item_the_planners_state_agent_and_cost(
 
 
 def test_blocked_arcs_and_absent_agents_are_in_the_state():
-    planner = Planner(load_graph(EXAMPLE))
-    for kind, name in [(NODE, 'Plate_initialPose'), (NODE, 'Leg1_initialPose'),
-                       (HYPERARC, 'h0'), (NODE, 'Plate_assemblyPose')]:
-        assert planner.report(kind, name).accepted
-    assert planner.report_failure('h2', LEG1, reason='grasp slipped').accepted
-    assert planner.set_availability('human', False, 'on a call').accepted
+    planner = blocked_and_away()
     structure, state = documents(planner)
     assert state['away'] == ['human']
     items = {(it.scope, it.name): it for inst in read_documents(structure, state)
