@@ -8,7 +8,7 @@
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <!--
     heartbeatPeriod: a reliable writer asks its subscribers for acknowledgements every
-    50 ms instead of every 3 s. The node never has more than ANSWER_WINDOW answers on
+    HEARTBEAT_PERIOD (andor_planner/ros/interface.py) instead of every 3 s. The node never has more than ANSWER_WINDOW answers on
     ~/events unacknowledged (andor_planner/ros/interface.py, answers.py); with 3 s it waited
     up to 3 s for acknowledgements from subscribers that had everything long ago.
   -->
@@ -16,7 +16,7 @@
     <times>
       <heartbeatPeriod>
         <sec>0</sec>
-        <nanosec>50000000</nanosec>
+        <nanosec>10000000</nanosec>
       </heartbeatPeriod>
     </times>
   </data_writer>

@@ -56,8 +56,8 @@ FIRST_WINDOW = 250
 #: The smallest window: the node gives up on a subscriber only when it takes fewer than
 #: SMALLEST_WINDOW / patience answers a second (5/s with the node's 10 s).
 SMALLEST_WINDOW = 50
-#: A wait at most this long (s) is quick: a heartbeat or two (50 ms with the node's
-#: profiles), the subscribers had room.
+#: A wait at most this long (s) is quick: a heartbeat or two (interface.HEARTBEAT_PERIOD
+#: with the node's profiles), the subscribers had room.
 QUICK_WAIT = 0.5
 #: Answers acknowledged in quick waits after which the subscribers' pace is proven: more
 #: than the deepest reader holds (interface.EVENTS_QUEUE_DEPTH; Fast DDS's default: 5000).

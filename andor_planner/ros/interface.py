@@ -65,6 +65,12 @@ ANSWER_WINDOW = EVENTS_QUEUE_DEPTH * 9 // 10
 #: 3 s, in case the node's own profiles, config/fastdds_node.xml, are not in use).
 ANSWER_PATIENCE = 10.0
 
+#: Seconds between a reliable writer's requests for acknowledgements in the node's process
+#: (config/fastdds_node.xml's heartbeatPeriod; Fast DDS's default is 3 s). A wait of the
+#: answers' flow control lasts about one period when the subscribers kept up, so this is
+#: what a full window costs a report's latency.
+HEARTBEAT_PERIOD = 0.01
+
 #: Reliable, keep-last 1, transient_local: a subscriber that joins late gets the last state.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,

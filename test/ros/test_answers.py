@@ -5,7 +5,7 @@ The simulation keeps what matters of Fast DDS: the node's writer is keep-last (a
 more than `WRITER_DEPTH` behind is dropped, acknowledged or not), the subscriber is a
 reliable keep-all reader that holds at most `READER_ROOM` answers it has not taken yet
 (Fast DDS's default) and acknowledges only what it holds, when the writer's heartbeat
-asks (every 50 ms, the node's profiles), and its process takes them at its own pace.
+asks (every HEARTBEAT_PERIOD, the node's profiles), and its process takes them at its own pace.
 Time passes while the node produces answers and while it waits.
 """
 from __future__ import annotations

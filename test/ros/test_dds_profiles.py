@@ -5,7 +5,7 @@ import os
 import xml.etree.ElementTree as ET
 
 from andor_planner.ros.dds_profiles import NODE_PROFILES, PROFILES_VARIABLE, use_node_profiles
-from andor_planner.ros.interface import REPORT_QUEUE_DEPTH
+from andor_planner.ros.interface import HEARTBEAT_PERIOD, REPORT_QUEUE_DEPTH
 from andor_planner.ros.share import find_share_directory
 
 NS = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
@@ -23,7 +23,7 @@ def test_the_node_takes_its_profiles_when_none_are_set(monkeypatch):
     root = ET.parse(path).getroot()
     period = root.find('p:data_writer/p:times/p:heartbeatPeriod', NS)
     assert (period.find('p:sec', NS).text, period.find('p:nanosec', NS).text) == \
-        ('0', '50000000')
+        ('0', str(round(HEARTBEAT_PERIOD * 1e9)))
     limits = root.find('p:data_reader/p:topic/p:resourceLimitsQos', NS)
     # The readers hold what the report queue holds: one home, ros/interface.py.
     assert limits.find('p:max_samples', NS).text == str(REPORT_QUEUE_DEPTH)
