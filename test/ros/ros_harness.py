@@ -234,6 +234,26 @@ def answer_of(report: Report, last: Callable[[], str], timeout: float = TIMEOUT)
                              f'{report.text!r}; {last()}') from None
 
 
+def answers_reach(client: PlannerClient, timeout: float = TIMEOUT) -> None:
+    """Wait until the planner's answers reach `client`: a planner that has just appeared is
+    matched on our side (our ~/events reader knows its writer) a moment before its writer
+    knows our reader, and an answer sent in between is lost (~/events is volatile; resending
+    unanswered reports needs the report ids of the exactly-once work). A report of a name
+    no graph has changes nothing: its answer, once one comes, shows the way back is open.
+    What is waited for is DDS discovery on the planner's side, outside the test's control."""
+    deadline = time.monotonic() + timeout
+    while True:
+        probe = client.report('node', 'no_such_node_answers_path_probe')
+        try:
+            probe.future.result(min(2.0, max(0.1, deadline - time.monotonic())))
+            return
+        except concurrent.futures.TimeoutError:
+            probe.future.cancel()
+            if time.monotonic() >= deadline:
+                raise AssertionError(f'no answer of {client.planner} reached us within '
+                                     f'{timeout} s') from None
+
+
 def diagnostic_values(probe: Probe) -> dict[str, str]:
     """The key/values of the last /diagnostics status the probe received."""
     return {kv.key: kv.value for kv in probe.diagnostics.status[0].values}

@@ -16,7 +16,7 @@ from andor_planner.core.outcomes import RejectionCode
 
 from reliability_harness import add_to, localhost_ros, PlannerProcess, ros_environment, \
     unique_namespace
-from ros_harness import answer_of, PLANNER, subprocess_domain, TIMEOUT, wait_on
+from ros_harness import answer_of, answers_reach, PLANNER, subprocess_domain, TIMEOUT, wait_on
 
 
 def event(**fields) -> dict:
@@ -120,6 +120,7 @@ def test_the_client_says_when_the_planner_is_gone_and_when_a_new_run_replaced_it
                                PlannerChange.REPLACED]
             assert client.present and client.runs == 2
             wait(lambda: client.matched('node'), 'the new run matched')
+            answers_reach(client)
             leaf = next(i for i in client.feasible['feasible'] if i['kind'] == 'node')
             answer = answer_of(client.report('node', {'name': leaf['name'],
                                                       'graph': leaf['graph']}), str)
