@@ -8,12 +8,19 @@ Undo). What a page sends goes to the planner on its own topics and services, and
 shows the planner's answer.
 
     dashboard --ros-args -p port:=8080 -p planner:=/andor_planner
+
+The token that requests which change state need is never a parameter (any DDS peer can
+read parameters) and never logged: it comes from a file only its owner can read
+(``-p token_file:=PATH``, mode 0600) or from the environment (``ANDOR_DASHBOARD_TOKEN``);
+one made up for an address that is not loopback is shown once on the terminal (stderr).
 """
 from __future__ import annotations
 
 from collections import deque
 from concurrent.futures import Future, InvalidStateError
 import json
+import os
+import stat
 import sys
 import threading
 import time
@@ -21,12 +28,15 @@ from typing import Any, Optional
 
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 import rclpy
-from rclpy.exceptions import NameValidationException, ParameterException
+from rclpy.exceptions import (NameValidationException, ParameterException,
+                              ParameterUninitializedException)
 import rclpy.logging
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from ..client import PlannerClient
 from ..web.picture import FOLDS, LAYOUTS
+from ..web.sizes import summarise_event
 from .interface import (DEFAULT_PLANNER, FAILED_HYPERARCS, GET_PLAN, GRAPH_STATE,
                         SOLVED_HYPERARCS, SOLVED_NODES)
 from .planner_node import ignore_late_interrupts, spin_until_shutdown
@@ -38,6 +48,8 @@ EVENTS_KEPT = 200
 WATCH_PERIOD = 0.5
 #: The topic each report kind goes on; the planner names it as the event's source.
 REPORT_TOPIC = {'node': SOLVED_NODES, 'hyperarc': SOLVED_HYPERARCS, 'failed': FAILED_HYPERARCS}
+#: The environment variable a token may come in (when no token_file is given).
+TOKEN_ENV = 'ANDOR_DASHBOARD_TOKEN'
 
 
 def _descriptor(description: str, integer_range: Optional[tuple[int, int]] = None
@@ -57,11 +69,18 @@ PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     'host': ('127.0.0.1', _descriptor(
         'Address the web server binds to. Loopback by default; any other address needs the '
         'token for every request that changes state.')),
+    'allowed_hosts': (Parameter.Type.STRING_ARRAY, _descriptor(
+        'More names the dashboard may be reached by (the Host header: name or name:port), '
+        'beside loopback and, bound to another address, this machine\'s own names and '
+        'addresses; e.g. a reverse proxy\'s name. Any other Host is refused (DNS '
+        'rebinding).')),
     'port': (8080, _descriptor('TCP port of the web server; 0: any free port (logged).',
                                (0, 65535))),
-    'token': ('', _descriptor(
-        'Token for requests that change state (Authorization: Bearer <token>; pages take it '
-        'as ?token=). Empty: none on loopback, a random one (logged) on any other address.')),
+    'token_file': ('', _descriptor(
+        'A file holding the token for requests that change state (Authorization: Bearer '
+        '<token>; pages take it as ?token=); it must be readable by its owner only (chmod '
+        '600). Empty: $ANDOR_DASHBOARD_TOKEN, else none on loopback and a random one (shown '
+        'once on the terminal) on any other address.')),
     'layout': ('auto', _descriptor(
         'The picture: auto (Graphviz when installed, else a structured view), graphviz, or '
         'structured.')),
@@ -90,8 +109,9 @@ def _settle(future: Future, value: Any) -> None:
 class DashboardNode(Node):
     """Follows one planner node for the dashboard's pages, and reports for them.
 
-    Parameters (read-only, see `PARAMETERS`): planner, host, port, token, layout,
-    fold_inactive, max_picture_items.
+    Parameters (read-only, see `PARAMETERS`): planner, host, port, allowed_hosts,
+    token_file, layout, fold_inactive, max_picture_items. A `token` parameter is refused
+    (`refuse_token_parameter`).
 
     Talks to the planner through one `andor_planner.client.PlannerClient`: follows its
     ~/feasible, ~/assignments and ~/events, and ~/graph and ~/graph_state for the picture
@@ -128,6 +148,7 @@ class DashboardNode(Node):
 
     def _configure(self) -> str:
         """Declare and check the parameters; return the planner's full name."""
+        refuse_token_parameter(self)
         try:
             for name, (default, descriptor) in PARAMETERS.items():
                 self.declare_parameter(name, default, descriptor)
@@ -158,7 +179,10 @@ class DashboardNode(Node):
         self.create_timer(WATCH_PERIOD, self._watch)
 
     def _param(self, name: str):
-        return self.get_parameter(name).value
+        try:
+            return self.get_parameter(name).value
+        except ParameterUninitializedException:    # a list parameter not given: empty
+            return []
 
     def attach(self, server) -> None:
         """The web server to tell about every change."""
@@ -193,7 +217,8 @@ class DashboardNode(Node):
         self._changed()
 
     def _on_event(self, event: dict) -> None:
-        event = {**event, 'received_at': time.time()}
+        # Bounded: on a huge graph one event may list thousands of effects.
+        event = summarise_event({**event, 'received_at': time.time()})
         with self._lock:
             self._events.append(event)
         self._changed()
@@ -293,25 +318,92 @@ class DashboardNode(Node):
         return result
 
 
-def _server_settings(node: DashboardNode) -> dict:
-    """Host, port, token, layout of the web server, the token made where one is needed."""
+def refuse_token_parameter(node: Node) -> None:
+    """Refuse a `token` parameter (the dashboard once took one): any DDS peer could read it
+    with GetParameters. It is declared only to be looked at, and undeclared at once, so it
+    is never readable while the dashboard runs."""
+    node.declare_parameter('token', '', ParameterDescriptor(dynamic_typing=True))
+    given = node.get_parameter('token').value
+    node.undeclare_parameter('token')
+    if given not in ('', None):
+        raise DashboardConfigError(
+            'the token parameter is not taken any more (any ROS node could read it): put '
+            'the token in a file only you can read (chmod 600 FILE) and give -p '
+            f'token_file:=FILE, or set {TOKEN_ENV}')
+
+
+def read_token_file(path: str) -> str:
+    """The token in `path`: a regular file of this user's that no one else may read;
+    DashboardConfigError saying what to change otherwise."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, 'O_NOFOLLOW', 0))
+    except OSError as err:
+        raise DashboardConfigError(f'token_file {path}: {err.strerror}') from None
+    with os.fdopen(fd, 'rb') as stream:
+        info = os.fstat(stream.fileno())
+        if not stat.S_ISREG(info.st_mode):
+            raise DashboardConfigError(f'token_file {path} is not a regular file')
+        if info.st_uid != os.getuid():
+            raise DashboardConfigError(f'token_file {path} belongs to another user')
+        if info.st_mode & 0o077:
+            raise DashboardConfigError(
+                f'token_file {path} may be read by others (mode '
+                f'{stat.S_IMODE(info.st_mode):04o}): chmod 600 {path}')
+        data = stream.read(4097)
+    try:
+        return checked_token(data.decode('utf-8'), f'token_file {path}')
+    except UnicodeDecodeError:
+        raise DashboardConfigError(f'token_file {path} is not UTF-8 text') from None
+
+
+def checked_token(text: str, where: str) -> str:
+    """A token as read (one line, surrounding white space dropped)."""
+    token = text.strip()
+    if not token:
+        raise DashboardConfigError(f'{where} holds no token')
+    if len(token) > 4096 or not token.isprintable() or any(c.isspace() for c in token):
+        raise DashboardConfigError(f'{where}: the token must be one word of printable '
+                                   'characters, at most 4096')
+    return token
+
+
+def dashboard_token(host: str, token_file: str) -> tuple[str, str]:
+    """The token and where it came from: the token file, else $ANDOR_DASHBOARD_TOKEN
+    (taken out of the environment, so that no subprocess inherits it), else none on
+    loopback and a new random one elsewhere ('made')."""
     from ..web.server import server_token
+    from_env = os.environ.pop(TOKEN_ENV, '')
+    if token_file:
+        return read_token_file(token_file), f'token_file {token_file}'
+    if from_env:
+        return checked_token(from_env, TOKEN_ENV), TOKEN_ENV
+    token = server_token(host, '')
+    return token, 'made' if token else ''
+
+
+def _server_settings(node: DashboardNode) -> dict:
+    """Host, port, token, layout of the web server, the token made where one is needed.
+    Raises DashboardConfigError on a token file it cannot use."""
     host = node.get_parameter('host').value
+    token, source = dashboard_token(host, node.get_parameter('token_file').value)
     return {'host': host, 'port': node.get_parameter('port').value,
-            'token': server_token(host, node.get_parameter('token').value),
+            'token': token, 'token_source': source,
+            'allowed_hosts': tuple(node._param('allowed_hosts')),
             'layout': node.get_parameter('layout').value,
             'max_picture_items': node.get_parameter('max_picture_items').value,
             'fold_inactive': node.get_parameter('fold_inactive').value}
 
 
-USAGE = """usage: dashboard [--ros-args -p planner:=/andor_planner -p host:=127.0.0.1 -p port:=8080
-                           -p token:=SECRET ...]
+USAGE = f"""usage: dashboard [--ros-args -p planner:=/andor_planner -p host:=127.0.0.1
+                           -p port:=8080 -p token_file:=FILE
+                           -p allowed_hosts:="['cell-pc']" ...]
 
 A web page for a running planner: the task as a picture with its plan, progress and events
 (http://HOST:PORT/), and a console per agent (http://HOST:PORT/agent/NAME) with Done, Can't
 do it and Undo. Parameters: planner (the planner node's name), host (127.0.0.1; another
-address requires a token for anything that changes state), port (8080), token, layout,
-fold_inactive, max_picture_items. See docs/dashboard.md."""
+address requires a token for anything that changes state), port (8080), token_file (a file
+of mode 0600 holding the token; or set {TOKEN_ENV}), allowed_hosts, layout, fold_inactive,
+max_picture_items. See docs/dashboard.md."""
 
 
 def main(args: Optional[list[str]] = None) -> int:
@@ -339,8 +431,15 @@ def main(args: Optional[list[str]] = None) -> int:
         ignore_late_interrupts()
         rclpy.try_shutdown()
         return 0
-    settings = _server_settings(node)
-    server = DashboardServer(node, log=node.get_logger().info, **settings)
+    try:
+        settings = _server_settings(node)
+        source = settings.pop('token_source')
+        server = DashboardServer(node, log=node.get_logger().info, **settings)
+    except (DashboardConfigError, ValueError) as err:
+        node.get_logger().fatal(f'not started: {err}')
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 1
     node.attach(server)
     try:
         server.start()
@@ -351,9 +450,16 @@ def main(args: Optional[list[str]] = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
         return 1
-    query = f'?token={settings["token"]}' if settings['token'] else ''
-    node.get_logger().info(f'dashboard of {node.planner} on {server.url}{query} '
-                           f'(agents\' consoles: {server.url}agent/<name>{query})')
+    if source == 'made':
+        # The terminal only: the ROS logger also writes to /rosout and to a log file.
+        sys.stderr.write(f'dashboard token (shown once; not logged): {settings["token"]}\n'
+                         f'open {server.url}?token={settings["token"]}\n')
+        sys.stderr.flush()
+    needs = '' if not source else (
+        '; changes need the token shown on the terminal' if source == 'made'
+        else f'; changes need the token of {source}')
+    node.get_logger().info(f'dashboard of {node.planner} on {server.url} (agents\' '
+                           f'consoles: {server.url}agent/<name>{needs})')
     try:
         return spin_until_shutdown(node, lambda: rclpy.spin(node))
     finally:

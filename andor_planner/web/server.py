@@ -15,7 +15,10 @@ loop that lives in one thread, which keeps the web side apart from the rclpy exe
 Anything that changes state (the POSTs) needs the token when one is set (always when the
 server is bound to an address that is not loopback), as ``Authorization: Bearer <token>``;
 it must be sent as ``application/json`` and, from a browser, from this server's own pages
-(the Origin is checked), so another web site open in the same browser cannot report.
+(the Origin is checked, on the WebSocket too), so another web site open in the same browser
+can neither report nor listen. Every request must name the dashboard in its ``Host``
+(DNS rebinding), every response forbids framing, and connections, send buffers, events and
+the state are bounded (andor_planner/web/guard.py, sizes.py).
 """
 from __future__ import annotations
 
@@ -29,12 +32,16 @@ import secrets
 import threading
 import time
 from typing import Any, Callable, Optional, Protocol
-from urllib.parse import urlsplit
 
 from aiohttp import web, WSCloseCode
 
-from ..core.reports import MAX_REPORT_BYTES
+from ..core.outcomes import RejectionCode
+from ..core.problems import ReportFormatError
+from ..core.reports import MAX_JSON_NESTING, MAX_REPORT_BYTES, nesting_exceeds, parse_report
+from .guard import (BODY_TIMEOUT, HEADER_TIMEOUT, HostCheck, LimitedSite, max_connections,
+                    QuietExceptions, same_origin, SECURITY_HEADERS)
 from .picture import draw, Picture
+from .sizes import bounded_state, summarise_event
 
 REPORT_KINDS = ('node', 'hyperarc', 'failed')
 #: The longest a POST waits for the planner's answer.
@@ -42,6 +49,9 @@ ANSWER_TIMEOUT = 10.0
 #: A request body may be as long as a report may be (the planner refuses longer ones).
 MAX_BODY_BYTES = MAX_REPORT_BYTES
 _MAX_TEXT = 512
+#: A WebSocket client that has not taken a message within this many seconds is dropped: a
+#: page that does not read would otherwise have every push queued for it.
+SEND_TIMEOUT = 5.0
 _STATIC = {'dashboard.css': 'text/css', 'common.js': 'text/javascript',
            'dashboard.js': 'text/javascript', 'agent.js': 'text/javascript',
            'index.html': 'text/html', 'agent.html': 'text/html'}
@@ -119,7 +129,22 @@ def report_item(body: Any) -> tuple[str, dict]:
         item[key] = value
     if 'reason' in item and kind != 'failed':
         raise RequestError(400, '"reason" goes with kind "failed" only')
+    try:
+        # The planner's own reading of a report: what it would refuse as malformed is
+        # refused here at once, with its code, and never sent.
+        parse_report(json.dumps(item), failure=kind == 'failed')
+    except ReportFormatError as err:
+        raise MalformedReport(f'malformed report: {err}') from None
     return kind, item
+
+
+class MalformedReport(RequestError):
+    """A report the planner would refuse as malformed (400, code ``malformed``)."""
+
+    code = RejectionCode.MALFORMED.value
+
+    def __init__(self, reason: str):
+        super().__init__(400, reason)
 
 
 def _static_files() -> dict[str, tuple[bytes, str]]:
@@ -133,17 +158,21 @@ class DashboardServer:
 
     def __init__(self, link: PlannerLink, host: str = '127.0.0.1', port: int = 8080, *,
                  token: str = '', layout: str = 'auto', max_picture_items: int = 3000,
-                 fold_inactive: str = 'auto', log: Callable[[str], None] = print):
+                 fold_inactive: str = 'auto', allowed_hosts: tuple[str, ...] = (),
+                 log: Callable[[str], None] = print):
+        """Raises ValueError on an `allowed_hosts` entry that is not a host name."""
         self.link = link
         self.host = host
         self.port = port
         self.token = token
+        self.hosts = HostCheck(host, is_loopback(host), allowed_hosts)
         self.layout = layout
         self.max_picture_items = max_picture_items
         self.fold_inactive = fold_inactive
         self._log = log
         self._static = _static_files()
-        self._sockets: set[web.WebSocketResponse] = set()
+        self._peers: dict[web.WebSocketResponse, _Peer] = {}
+        self.site: Optional[LimitedSite] = None
         self._loop = asyncio.new_event_loop()
         self._ready = threading.Event()
         self._startup_error: Optional[BaseException] = None
@@ -192,8 +221,10 @@ class DashboardServer:
     # the server's thread
     def _serve(self) -> None:
         asyncio.set_event_loop(self._loop)
+        self._loop.set_exception_handler(QuietExceptions(self._log))
         app = web.Application(client_max_size=MAX_BODY_BYTES,
-                              middlewares=[self._errors_as_json])
+                              middlewares=[self._checked_host, self._errors_as_json])
+        app.on_response_prepare.append(_security_headers)
         app.add_routes([
             web.get('/', self._page('index.html')),
             web.get('/agent/{name}', self._page('agent.html')),
@@ -206,10 +237,15 @@ class DashboardServer:
             web.post('/api/reset', lambda request: self._post_trigger(request, 'reset')),
         ])
         app.on_shutdown.append(self._close_sockets)
-        runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        # keepalive_timeout: aiohttp's keep-alive timer also runs from the moment a
+        # connection opens, and closes it when no whole request came by then; it is the
+        # header timeout (the default, an hour, let slow sockets pile up).
+        runner = web.AppRunner(app, access_log=None, handle_signals=False,
+                               keepalive_timeout=HEADER_TIMEOUT)
         try:
             self._loop.run_until_complete(runner.setup())
-            site = web.TCPSite(runner, self.host, self.port)
+            site = self.site = LimitedSite(runner, self.host, self.port,
+                                           limit=max_connections())
             self._loop.run_until_complete(site.start())
             self.port = runner.addresses[0][1]
         except BaseException as err:  # noqa: B902 - handed to start() in the ROS thread
@@ -232,8 +268,9 @@ class DashboardServer:
             self._loop.close()
 
     async def _close_sockets(self, app: web.Application) -> None:
-        for ws in list(self._sockets):
-            await ws.close(code=WSCloseCode.GOING_AWAY, message=b'dashboard stopping')
+        for peer in list(self._peers.values()):
+            peer.stop()
+            await peer.ws.close(code=WSCloseCode.GOING_AWAY, message=b'dashboard stopping')
 
     def _schedule_state(self) -> None:
         if not self._state_due:
@@ -243,8 +280,7 @@ class DashboardServer:
     def _push_state(self) -> None:
         self._state_due = False
         snapshot = self.link.snapshot()
-        message = json.dumps({'type': 'state', 'state': self._state_json(snapshot)})
-        self._send_all(message)
+        self._send_all('state', self._state_message(snapshot))
         if self._new_picture_source(snapshot) is not None and not self._drawing:
             self._drawing = True
             self._loop.create_task(self._redraw())
@@ -272,36 +308,46 @@ class DashboardServer:
                 if self._picture is None or picture.layout != self._picture.layout:
                     self._log(f'picture: {picture.note}')
                 self._picture, self._picture_source = picture, source
-                self._send_all(json.dumps({'type': 'picture', 'picture': picture.as_json()}))
+                self._send_all('picture', json.dumps({'type': 'picture',
+                                                      'picture': picture.as_json()}))
         finally:
             self._drawing = False
 
-    def _send_all(self, message: str) -> None:
-        for ws in list(self._sockets):
-            if ws.closed:
-                self._sockets.discard(ws)
-            else:
-                self._loop.create_task(self._send(ws, message))
+    def _send_all(self, kind: str, message: str) -> None:
+        for peer in list(self._peers.values()):
+            peer.offer(kind, message)
 
-    async def _send(self, ws: web.WebSocketResponse, message: str) -> None:
-        try:
-            await ws.send_str(message)
-        except (ConnectionError, RuntimeError):
-            self._sockets.discard(ws)
-
-    def _state_json(self, snapshot: dict) -> dict:
+    def _state_json(self, snapshot: dict) -> str:
+        """The state document as JSON, within its size bound (sizes.bounded_state)."""
         state = {k: v for k, v in snapshot.items() if k not in ('graph', 'graph_state')}
+        state['events'] = [summarise_event(event) for event in state.get('events') or []]
         state['token_required'] = bool(self.token)
         state['layout'] = None if self._picture is None else self._picture.layout
         state['sent_at'] = time.time()
-        return state
+        return bounded_state(state)
+
+    def _state_message(self, snapshot: dict) -> str:
+        return '{"type": "state", "state": %s}' % self._state_json(snapshot)
 
     # ------------------------------------------------------------------------------------
     # handlers
     @web.middleware
+    async def _checked_host(self, request: web.Request, handler):
+        """Serve only requests that name this dashboard in their Host (DNS rebinding)."""
+        if not self.hosts.allows(request.headers.get('Host'), self.port):
+            return web.json_response({'error': f'this dashboard is not served as '
+                                      f'{request.headers.get("Host", "(no Host)")!r}; to '
+                                      'reach it by that name, add the name to its '
+                                      'allowed_hosts parameter (-p allowed_hosts:="[\'NAME\']")'},
+                                     status=421)
+        return await handler(request)
+
+    @web.middleware
     async def _errors_as_json(self, request: web.Request, handler):
         try:
             return await handler(request)
+        except MalformedReport as err:
+            return web.json_response({'error': str(err), 'code': err.code}, status=400)
         except RequestError as err:
             return web.json_response({'error': str(err)}, status=err.status)
         except PlannerUnavailable as err:
@@ -311,6 +357,13 @@ class DashboardServer:
                 raise
             # aiohttp's own refusals (body too large, wrong method) as JSON, like ours.
             return web.json_response({'error': err.text or err.reason}, status=err.status)
+        except Exception as err:  # noqa: B902 - a bug: JSON, one log line, no traceback out
+            if not request.path.startswith('/api/'):
+                raise
+            self._log(f'web server: {request.method} {request.path}: '
+                      f'{type(err).__name__}: {err}')
+            return web.json_response({'error': f'internal error in the dashboard '
+                                      f'({type(err).__name__}); see its log'}, status=500)
 
     def _page(self, name: str):
         async def page(request: web.Request) -> web.Response:
@@ -328,8 +381,8 @@ class DashboardServer:
                             headers={'Cache-Control': 'no-store'})
 
     async def _get_state(self, request: web.Request) -> web.Response:
-        state = self._state_json(self.link.snapshot())
-        return web.json_response(state, dumps=lambda doc: json.dumps(doc, ensure_ascii=False))
+        return web.Response(text=self._state_json(self.link.snapshot()),
+                            content_type='application/json')
 
     async def _get_picture(self, request: web.Request) -> web.Response:
         if self._picture is None:
@@ -338,20 +391,30 @@ class DashboardServer:
         return web.json_response(self._picture.as_json())
 
     async def _websocket(self, request: web.Request) -> web.WebSocketResponse:
+        if not same_origin(request):
+            # A WebSocket is not bound by the same-origin policy: without this, any web
+            # site open in a browser on the cell's network could read the state and events.
+            raise RequestError(403, f'connections from {request.headers["Origin"]} are not '
+                               'accepted; use the dashboard\'s own pages')
         ws = web.WebSocketResponse(heartbeat=20.0)
         await ws.prepare(request)
-        self._sockets.add(ws)
+        peer = self._peers[ws] = _Peer(ws, request.transport, self._dropped)
         try:
-            await ws.send_str(json.dumps({'type': 'state',
-                                          'state': self._state_json(self.link.snapshot())}))
+            peer.offer('state', self._state_message(self.link.snapshot()))
             if self._picture is not None:
-                await ws.send_str(json.dumps({'type': 'picture',
-                                              'picture': self._picture.as_json()}))
+                peer.offer('picture', json.dumps({'type': 'picture',
+                                                  'picture': self._picture.as_json()}))
             async for _ in ws:
                 pass    # the pages only listen
         finally:
-            self._sockets.discard(ws)
+            peer.stop()
+            self._peers.pop(ws, None)
         return ws
+
+    def _dropped(self, peer: '_Peer') -> None:
+        self._peers.pop(peer.ws, None)
+        self._log(f'web server: a WebSocket client took no message for {SEND_TIMEOUT:g} s; '
+                  'dropped it')
 
     async def _checked_body(self, request: web.Request) -> Any:
         """The JSON body of a state-changing request, after the token and origin checks."""
@@ -361,29 +424,46 @@ class DashboardServer:
                 raise RequestError(401, 'this dashboard needs its token: send '
                                    '"Authorization: Bearer <token>" (open the page with '
                                    '?token=<token>)')
-        origin = request.headers.get('Origin')
-        if origin is not None and urlsplit(origin).netloc != request.host:
-            raise RequestError(403, f'requests from {origin} are not accepted; use the '
-                               'dashboard\'s own pages')
+        if not same_origin(request):
+            raise RequestError(403, f'requests from {request.headers["Origin"]} are not '
+                               'accepted; use the dashboard\'s own pages')
         if not request.can_read_body:
             return None
         if request.content_type != 'application/json':
             raise RequestError(415, 'send the body as application/json')
         try:
-            return await request.json()
+            text = await asyncio.wait_for(request.text(), BODY_TIMEOUT)
+        except asyncio.TimeoutError:
+            raise RequestError(408, f'the body did not arrive within {BODY_TIMEOUT:g} s') \
+                from None
+        if nesting_exceeds(text):
+            raise RequestError(400, f'the body is not a report: JSON nested more than '
+                               f'{MAX_JSON_NESTING} levels deep')
+        try:
+            return json.loads(text)
+        except RecursionError:
+            raise RequestError(400, 'the body is not a report: JSON nested too deeply') \
+                from None
         except ValueError as err:
             raise RequestError(400, f'the body is not JSON: {err}') from None
 
     async def _post_report(self, request: web.Request) -> web.Response:
         kind, item = report_item(await self._checked_body(request))
-        event = await self._answer(self.link.report(kind, item), f'the {kind} report')
-        return web.json_response({'event': event}, status=200 if event.get('accepted')
-                                 else 409)
+        event = summarise_event(await self._answer(self.link.report(kind, item),
+                                                   f'the {kind} report'))
+        if event.get('accepted'):
+            return web.json_response({'event': event})
+        if event.get('code') == MalformedReport.code:
+            # Refused unread (a rule the local check does not know yet): the request's fault.
+            return web.json_response({'error': event.get('reason', 'malformed report'),
+                                      'code': MalformedReport.code, 'event': event},
+                                     status=400)
+        return web.json_response({'event': event}, status=409)
 
     async def _post_trigger(self, request: web.Request, service: str) -> web.Response:
         await self._checked_body(request)
         success, event = await self._answer(self.link.trigger(service), service)
-        return web.json_response({'success': success, 'event': event},
+        return web.json_response({'success': success, 'event': summarise_event(event)},
                                  status=200 if success else 409)
 
     async def _answer(self, future: Future, what: str):
@@ -393,3 +473,59 @@ class DashboardServer:
             future.cancel()
             raise RequestError(504, f'the planner did not answer {what} within '
                                f'{ANSWER_TIMEOUT:g} s') from None
+
+
+async def _security_headers(request: web.Request, response: web.StreamResponse) -> None:
+    """Every response, errors and the WebSocket's handshake included."""
+    for name, value in SECURITY_HEADERS.items():
+        response.headers.setdefault(name, value)
+
+
+class _Peer:
+    """One WebSocket client and what is still to be sent to it.
+
+    At most one message of each type waits (a newer state replaces the waiting one: the
+    page wants the latest), so a client that reads slowly costs at most one state, one
+    picture and aiohttp's write buffer; one that takes no message within `SEND_TIMEOUT` is
+    dropped (its connection aborted), so a client that never reads costs nothing for long.
+    """
+
+    def __init__(self, ws: web.WebSocketResponse, transport: Optional[asyncio.Transport],
+                 dropped: Callable[['_Peer'], None]):
+        self.ws = ws
+        self._transport = transport
+        self._dropped = dropped
+        self._waiting: dict[str, str] = {}
+        self._task: Optional[asyncio.Task] = None
+
+    def offer(self, kind: str, message: str) -> None:
+        """Send `message` when the client has taken what went before (replacing a waiting
+        message of the same kind)."""
+        if self.ws.closed:
+            return
+        self._waiting.pop(kind, None)     # the newer one goes last, after the other kind
+        self._waiting[kind] = message
+        if self._task is None or self._task.done():
+            self._task = asyncio.get_running_loop().create_task(self._send())
+
+    def stop(self) -> None:
+        """Send nothing more."""
+        self._waiting.clear()
+        if self._task is not None and self._task is not asyncio.current_task():
+            self._task.cancel()
+
+    async def _send(self) -> None:
+        while self._waiting and not self.ws.closed:
+            kind = next(iter(self._waiting))
+            message = self._waiting.pop(kind)
+            try:
+                await asyncio.wait_for(self.ws.send_str(message), SEND_TIMEOUT)
+            except asyncio.TimeoutError:
+                self._waiting.clear()
+                if self._transport is not None:
+                    self._transport.abort()
+                self._dropped(self)
+                return
+            except (ConnectionError, RuntimeError):
+                self._waiting.clear()
+                return
