@@ -28,11 +28,9 @@ from typing import Any, Optional
 
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 import rclpy
-from rclpy.exceptions import (NameValidationException, ParameterException,
-                              ParameterUninitializedException)
+from rclpy.exceptions import NameValidationException, ParameterException
 import rclpy.logging
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 from ..client import PlannerClient
 from ..web.picture import FOLDS, LAYOUTS
@@ -52,9 +50,10 @@ REPORT_TOPIC = {'node': SOLVED_NODES, 'hyperarc': SOLVED_HYPERARCS, 'failed': FA
 TOKEN_ENV = 'ANDOR_DASHBOARD_TOKEN'
 
 
-def _descriptor(description: str, integer_range: Optional[tuple[int, int]] = None
-                ) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, read_only=True)
+def _descriptor(description: str, integer_range: Optional[tuple[int, int]] = None,
+                dynamic: bool = False) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=description, read_only=True,
+                                     dynamic_typing=dynamic)
     if integer_range is not None:
         descriptor.integer_range = [IntegerRange(from_value=integer_range[0],
                                                  to_value=integer_range[1], step=1)]
@@ -69,11 +68,14 @@ PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     'host': ('127.0.0.1', _descriptor(
         'Address the web server binds to. Loopback by default; any other address needs the '
         'token for every request that changes state.')),
-    'allowed_hosts': (Parameter.Type.STRING_ARRAY, _descriptor(
+    # An empty default: rclpy cannot type an empty list (it would take it for bytes), and a
+    # parameter declared by type alone stays unset, which breaks GetParameters for every
+    # parameter of the node; so the type is checked in _configure.
+    'allowed_hosts': ([], _descriptor(
         'More names the dashboard may be reached by (the Host header: name or name:port), '
         'beside loopback and, bound to another address, this machine\'s own names and '
         'addresses; e.g. a reverse proxy\'s name. Any other Host is refused (DNS '
-        'rebinding).')),
+        'rebinding).', dynamic=True)),
     'port': (8080, _descriptor('TCP port of the web server; 0: any free port (logged).',
                                (0, 65535))),
     'token_file': ('', _descriptor(
@@ -154,6 +156,13 @@ class DashboardNode(Node):
                 self.declare_parameter(name, default, descriptor)
         except ParameterException as err:   # a wrong type or a value out of range
             raise DashboardConfigError(str(err)) from None
+        hosts = self._param('allowed_hosts')
+        if isinstance(hosts, str):
+            hosts = [hosts]
+        if not isinstance(hosts, (list, tuple)) or not all(isinstance(h, str) for h in hosts):
+            raise DashboardConfigError('allowed_hosts must be a list of host names, e.g. '
+                                       '-p allowed_hosts:="[\'cell-pc\', \'cell-pc.local\']"')
+        self.allowed_hosts = tuple(hosts)
         for name, allowed in (('layout', LAYOUTS), ('fold_inactive', FOLDS)):
             if self._param(name) not in allowed:
                 raise DashboardConfigError(f'{name} must be one of {", ".join(allowed)}, '
@@ -179,10 +188,7 @@ class DashboardNode(Node):
         self.create_timer(WATCH_PERIOD, self._watch)
 
     def _param(self, name: str):
-        try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:    # a list parameter not given: empty
-            return []
+        return self.get_parameter(name).value
 
     def attach(self, server) -> None:
         """The web server to tell about every change."""
@@ -388,7 +394,7 @@ def _server_settings(node: DashboardNode) -> dict:
     token, source = dashboard_token(host, node.get_parameter('token_file').value)
     return {'host': host, 'port': node.get_parameter('port').value,
             'token': token, 'token_source': source,
-            'allowed_hosts': tuple(node._param('allowed_hosts')),
+            'allowed_hosts': node.allowed_hosts,
             'layout': node.get_parameter('layout').value,
             'max_picture_items': node.get_parameter('max_picture_items').value,
             'fold_inactive': node.get_parameter('fold_inactive').value}

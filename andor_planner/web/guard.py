@@ -172,6 +172,8 @@ class LimitedSite(web.TCPSite):
         self.limit = limit
         self.refused = 0
         self.evicted = 0
+        #: The connections counted against the limit, oldest first.
+        self._open: dict['_Counted', None] = {}
 
     async def start(self) -> None:
         """Listen, handing each new connection to aiohttp only once there is room."""
@@ -184,20 +186,58 @@ class LimitedSite(web.TCPSite):
         self._bound_port = self._server.sockets[0].getsockname()[1]
 
     def _admit(self, server: web.Server) -> asyncio.BaseProtocol:
-        connections = server.connections
-        if len(connections) < self.limit:
-            return server()
-        # The oldest first (aiohttp keeps them in the order they opened). `_waiter` is the
-        # future aiohttp's handler awaits the next request on; it is the one sign, in
-        # aiohttp 3.x, that a connection is between requests.
-        idle = next((handler for handler in connections
-                     if getattr(handler, '_waiter', None) is not None), None)
-        if idle is not None:
+        # Counted here, when asyncio accepts, not when aiohttp's handler starts: one turn
+        # of the loop accepts up to a backlog of connections before any of them starts.
+        if len(self._open) >= self.limit:
+            idle = next((c for c in self._open if c.idle()), None)
+            if idle is None:
+                self.refused += 1
+                return _Refusal()
             self.evicted += 1
-            idle.force_close()
-            return server()
-        self.refused += 1
-        return _Refusal()
+            self.release(idle)
+            idle.handler.force_close()
+        connection = _Counted(server(), self)
+        self._open[connection] = None
+        return connection
+
+    def release(self, connection: '_Counted') -> None:
+        """A connection no longer counted (closed, or being closed)."""
+        self._open.pop(connection, None)
+
+
+class _Counted(asyncio.Protocol):
+    """aiohttp's handler of one connection, seen by the site that counts it (the transport
+    talks to this, this to the handler)."""
+
+    def __init__(self, handler: asyncio.Protocol, site: LimitedSite):
+        self.handler = handler
+        self._site = site
+
+    def idle(self) -> bool:
+        """Whether the handler waits for a request. `_waiter` is the future aiohttp's
+        handler awaits the next request on: in aiohttp 3.x the one sign that a
+        connection is between requests (none before it started, during a request or on a
+        WebSocket)."""
+        return getattr(self.handler, '_waiter', None) is not None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.handler.connection_made(transport)
+
+    def data_received(self, data: bytes) -> None:
+        self.handler.data_received(data)
+
+    def eof_received(self) -> Optional[bool]:
+        return self.handler.eof_received()
+
+    def pause_writing(self) -> None:
+        self.handler.pause_writing()
+
+    def resume_writing(self) -> None:
+        self.handler.resume_writing()
+
+    def connection_lost(self, exc: Optional[Exception]) -> None:
+        self._site.release(self)
+        self.handler.connection_lost(exc)
 
 
 class _Refusal(asyncio.Protocol):

@@ -249,6 +249,8 @@ def chromium(width: int = 1440, height: int = 1000) -> Iterator[object]:
     for argument in ('--headless=new', '--no-sandbox', '--disable-dev-shm-usage',
                      f'--window-size={width},{height}', '--hide-scrollbars'):
         options.add_argument(argument)
+    # The console's messages (CSP violations among them) for driver.get_log('browser').
+    options.set_capability('goog:loggingPrefs', {'browser': 'ALL'})
     # Explicit driver path: Selenium Manager would try to download one.
     driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
     driver.set_page_load_timeout(TIMEOUT)
