@@ -29,7 +29,7 @@ ARGUMENTS = (
     ('lower_leaves', 'auto', 'auto or report: how the leaves of a lower graph are solved.'),
     ('dashboard', 'true', 'Start the web dashboard too (true or false).'),
     ('dashboard_host', '127.0.0.1', 'Address the dashboard binds to (any but loopback needs '
-                                    'its token, which it logs).'),
+                                    'its token, shown once on the terminal).'),
     ('dashboard_port', '8080', 'TCP port of the dashboard (0: any free port, logged).'),
 )
 

@@ -143,8 +143,13 @@ def test_a_request_from_another_web_site_is_refused(cell):
     assert status == 409, answer      # its own page's origin: served (nothing to undo)
 
 
-def test_with_a_token_every_change_needs_it(cell):
-    started(cell, 'token:=s3cret')
+def test_with_a_token_every_change_needs_it(cell, tmp_path):
+    # The token comes from a file only its owner reads (a token parameter is refused:
+    # test_dashboard_guard.py).
+    token_file = tmp_path / 'token'
+    token_file.write_text('s3cret\n')
+    token_file.chmod(0o600)
+    started(cell, f'token_file:={token_file}')
     report = {'kind': 'node', 'name': 'Plate_initialPose'}
     for headers in ({}, {'Authorization': 'Bearer wrong'}, {'Authorization': 's3cret'}):
         status, answer = post_json(cell.url + 'api/report', report, headers=headers)
@@ -155,7 +160,8 @@ def test_with_a_token_every_change_needs_it(cell):
     assert status == 200 and answer['event']['accepted'], answer
     assert cell.state()['token_required'] is True     # reading needs no token
     log = cell.log(cell.dashboard)
-    assert '?token=s3cret' in log, log
+    assert f'changes need the token of token_file {token_file}' in log, log
+    assert 's3cret' not in log, log
 
 
 def test_off_loopback_a_token_is_always_required():
