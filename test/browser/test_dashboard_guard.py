@@ -13,14 +13,18 @@ import http.client
 import http.server
 import json
 import os
+import re
 import socket
 import stat
+import subprocess
+import sys
 import threading
 import time
 from typing import Iterator, Optional
 import urllib.parse
 
 import aiohttp
+import pytest
 from rcl_interfaces.srv import GetParameters, ListParameters
 from std_msgs.msg import String
 
@@ -454,6 +458,70 @@ def test_a_token_in_the_environment_is_taken_and_never_shown(cell):
     assert post_json(cell.url + 'api/undo', {})[0] == 401
     assert not any(token in value for value in _parameters_seen(cell).values())
     assert token not in cell.log(cell.dashboard)
+    assert not _logs_hold(cell.tmp_path / 'ros_log', token)
+
+
+#: Run in a network namespace of its own (unshare -rn): a veth pair whose two ends are both
+#: inside it gives the dashboard a non-loopback address that nothing outside can reach; the
+#: dashboard binds to 0.0.0.0 there and is asked through that address.
+_IN_NAMESPACE = r"""
+import http.client, json, re, socket, subprocess, sys, time
+for command in ('ip link add v0 type veth peer name v1', 'ip addr add 10.99.0.1/24 dev v0',
+                'ip link set v0 up', 'ip link set v1 up', 'ip link set lo up'):
+    subprocess.run(command.split(), check=True)
+log = open(sys.argv[1], 'w+')
+dashboard = subprocess.Popen(sys.argv[2:] + ['--ros-args', '-p', 'host:=0.0.0.0',
+                                              '-p', 'port:=0'], stdout=log, stderr=log)
+deadline = time.monotonic() + 60
+while not (found := re.search(r'dashboard of \S+ on http://[^:]+:(\d+)/',
+                              open(sys.argv[1]).read())):
+    assert dashboard.poll() is None and time.monotonic() < deadline, open(sys.argv[1]).read()
+    time.sleep(0.1)
+port = int(found.group(1))
+token = re.search(r'dashboard token \(shown once; not logged\): (\S+)',
+                  open(sys.argv[1]).read()).group(1)
+
+def status(host, method='GET', path='/api/state', headers=None):
+    connection = http.client.HTTPConnection('10.99.0.1', port, timeout=30)
+    connection.request(method, path, body=b'{}' if method == 'POST' else None,
+                       headers={'Host': host, 'Content-Type': 'application/json',
+                                **(headers or {})})
+    return connection.getresponse().status
+
+own = f'10.99.0.1:{port}'
+result = {'token': token, 'hosts': {host: status(host) for host in (
+    own, f'{socket.gethostname()}:{port}', f'localhost:{port}', f'evil.example:{port}',
+    f'10.99.0.2:{port}')},
+    'no_token': status(own, 'POST', '/api/undo'),
+    'token_given': status(own, 'POST', '/api/undo', {'Authorization': f'Bearer {token}'})}
+dashboard.terminate()
+dashboard.wait(30)
+print(json.dumps(result))
+"""
+
+
+def test_off_loopback_a_made_up_token_is_shown_once_and_the_machines_names_work(cell):
+    if subprocess.run(['unshare', '-rn', 'ip', 'link', 'add', 'v0', 'type', 'veth', 'peer',
+                       'name', 'v1'], capture_output=True).returncode != 0:
+        missing_namespaces = 'unprivileged network namespaces (unshare -rn) with veth'
+        sys.stderr.write(f'\n*** SKIPPED: {missing_namespaces} not available ***\n')
+        pytest.skip(missing_namespaces)
+    output = cell.tmp_path / 'dashboard.log'
+    run = subprocess.run(['unshare', '-rn', sys.executable, '-c', _IN_NAMESPACE, str(output),
+                          *entry_point('dashboard')], env=cell.env, capture_output=True,
+                         text=True, timeout=TIMEOUT * 4)
+    assert run.returncode == 0, run.stderr + output.read_text()
+    result = json.loads(run.stdout.strip().splitlines()[-1])
+    token, log = result['token'], output.read_text()
+    port = int(re.search(r':(\d+)/ \(agents', log).group(1))
+    assert result['hosts'] == {f'10.99.0.1:{port}': 200, f'{socket.gethostname()}:{port}': 200,
+                               f'localhost:{port}': 200, f'evil.example:{port}': 421,
+                               f'10.99.0.2:{port}': 421}, result
+    assert (result['no_token'], result['token_given']) == (401, 503), result  # no planner
+    # Shown once, on stderr, and in none of the ROS logger's lines (which also go to
+    # /rosout and to the log files).
+    assert len(token) >= 16 and log.count(token) == 2, log    # the token, the URL to open
+    assert 'changes need the token shown on the terminal' in log
     assert not _logs_hold(cell.tmp_path / 'ros_log', token)
 
 
