@@ -41,6 +41,9 @@ from dashboard_harness import (Cell, chromium, entry_point, get_json, post_json,
                                wait_page_revision, wait_until)
 
 
+_WS_TIMEOUT = aiohttp.ClientWSTimeout(ws_receive=None, ws_close=TIMEOUT)
+
+
 def started(cell: Cell, *dashboard_parameters: str) -> Cell:
     cell.start_planner()
     cell.start_dashboard(*dashboard_parameters)
@@ -157,7 +160,7 @@ def test_a_bad_allowed_hosts_entry_stops_the_dashboard(cell):
 async def _first_message(url: str, origin: Optional[str]) -> dict:
     headers = {'Origin': origin} if origin else {}
     async with aiohttp.ClientSession() as session:
-        async with session.ws_connect(url, headers=headers, timeout=TIMEOUT) as ws:
+        async with session.ws_connect(url, headers=headers, timeout=_WS_TIMEOUT) as ws:
             return json.loads((await ws.receive(timeout=TIMEOUT)).data)
 
 
@@ -282,7 +285,7 @@ class _Reader(threading.Thread):
 
     async def _read(self) -> None:
         async with aiohttp.ClientSession() as session:
-            async with session.ws_connect(self.url, timeout=TIMEOUT) as ws:
+            async with session.ws_connect(self.url, timeout=_WS_TIMEOUT) as ws:
                 while not self.stop:
                     try:
                         message = await ws.receive(timeout=0.5)
