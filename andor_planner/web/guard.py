@@ -23,6 +23,7 @@ import ipaddress
 import resource
 import socket
 import time
+import traceback
 from typing import Callable, Iterable, Optional
 from urllib.parse import urlsplit
 
@@ -266,6 +267,7 @@ class QuietExceptions:
         self._clock = clock
         self._last: dict[str, float] = {}
         self._skipped: dict[str, int] = {}
+        self._traced: set[str] = set()
 
     def __call__(self, loop: asyncio.AbstractEventLoop, context: dict) -> None:
         """The handler (`loop.set_exception_handler(handler)`)."""
@@ -286,4 +288,8 @@ class QuietExceptions:
         elif error is None:
             self._log(f'web server: {message}{more}')
         else:
-            self._log(f'web server: {message}: {type(error).__name__}: {error}{more}')
+            # The first of its kind with its traceback (a bug to find), later ones without.
+            trace = '' if key in self._traced else '\n' + ''.join(
+                traceback.format_exception(error)).rstrip()
+            self._traced.add(key)
+            self._log(f'web server: {message}: {type(error).__name__}: {error}{more}{trace}')

@@ -68,7 +68,8 @@ class PlannerLink(Protocol):
         """The planner's latest documents: planner, connected, events_connected,
         failures_supported, feasible, assignments, plan, events (oldest first), and what
         the picture is drawn from: graph (~/graph) and graph_state (~/graph_state), each a
-        parsed JSON object or None."""
+        parsed JSON object or None. Each event is within sizes.MAX_EVENT_BYTES (summarised
+        with sizes.summarise_event when it came larger)."""
 
     def report(self, kind: str, item: dict) -> 'Future[dict]':
         """Send one report; the future gets the planner's event. Raises PlannerUnavailable."""
@@ -320,7 +321,6 @@ class DashboardServer:
     def _state_json(self, snapshot: dict) -> str:
         """The state document as JSON, within its size bound (sizes.bounded_state)."""
         state = {k: v for k, v in snapshot.items() if k not in ('graph', 'graph_state')}
-        state['events'] = [summarise_event(event) for event in state.get('events') or []]
         state['token_required'] = bool(self.token)
         state['layout'] = None if self._picture is None else self._picture.layout
         state['sent_at'] = time.time()

@@ -400,6 +400,17 @@ def test_loop_errors_are_logged_once_a_minute_and_exhaustion_without_a_traceback
     assert len(lines) == 2, lines
     assert 'Too many open files' in lines[0] and 'Traceback' not in lines[0]
     assert '59 more like it' in lines[1]
+    # Another error (a bug): its first report with the traceback, the next without.
+    try:
+        raise ValueError('a bug')
+    except ValueError as err:
+        bug = {'message': 'Exception in callback', 'exception': err}
+    lines.clear()
+    for second in (200, 230, 261):
+        now[0] = float(second)
+        handler(None, bug)
+    assert len(lines) == 2 and 'Traceback' in lines[0] and 'Traceback' not in lines[1], lines
+    assert '1 more like it' in lines[1]
 
 
 # ----------------------------------------------------------------------------------------
