@@ -359,10 +359,13 @@ def test_slow_sockets_do_not_starve_a_normal_request(cell):
         sock = socket.create_connection(('127.0.0.1', port))
         sock.sendall(f'GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nX-Slow: '.encode())
         slow.append(sock)
-    files_during = open_files(pid)
     begun = time.monotonic()
     state = get_json(cell.url + 'api/state')
     answered_in = time.monotonic() - begun
+    # Counted once the dashboard has answered a request made after them all: the loop has
+    # then taken every connection made before (one over the limit is held only until the
+    # loop closes it; counted mid-way, a loaded machine shows some of those too).
+    files_during = open_files(pid)
     assert state['feasible'] == cell.watcher.feasible
     # Every slow connection is closed by the header timeout (or made room for another).
     begun = time.monotonic()
