@@ -13,6 +13,7 @@ from .costs import cost_json
 from .items import HYPERARC, Item, NODE, PlanStep
 from .outcomes import Outcome
 from .plan import plan_extent
+from .stuck import stuck_json
 from .view import PlannerView
 
 SCHEMA_FEASIBLE = 'andor_planner/feasible/1'
@@ -62,15 +63,24 @@ def plan_summary(planner: PlannerView, plan: Optional[list[PlanStep]] = None) ->
 def status_fields(planner: PlannerView, summary: dict) -> dict:
     """The run's status as ~/feasible and ~/get_plan show it; `summary` is
     `plan_summary`'s (of this state's plan, or of an earlier one: see the node's
-    progress_period)."""
+    progress_period).
+
+    At a dead end no completion is claimed: ``progress.fraction`` is null (the steps done
+    are still counted), and ``stuck`` says why and what can be done (`stuck.stuck_json`;
+    null when the run is not stuck)."""
+    progress = summary['progress']
+    dead_end = planner.dead_end
+    if dead_end:
+        progress = {**progress, 'fraction': None}
     return {
         'graph': planner.graph.top.scope,
         'revision': planner.revision,
         'solved': planner.solved,
-        'dead_end': planner.dead_end,
+        'dead_end': dead_end,
         'dead_end_reason': planner.dead_end_reason(),
+        'stuck': stuck_json(planner),
         'remaining_cost': cost_json(planner.remaining_cost),
-        'progress': summary['progress'],
+        'progress': progress,
         'human_needed': summary['human_needed'],
         'blocked': blocked_json(planner),
         'agents': agents_json(planner),

@@ -26,7 +26,7 @@ from .view import PlannerView
 
 SCHEMA_FEASIBLE_DELTA = 'andor_planner/feasible_delta/1'
 #: What a delta says of the run besides its items: the status fields of ~/feasible.
-STATUS_KEYS = ('graph', 'revision', 'solved', 'dead_end', 'dead_end_reason',
+STATUS_KEYS = ('graph', 'revision', 'solved', 'dead_end', 'dead_end_reason', 'stuck',
                'remaining_cost', 'progress', 'human_needed', 'blocked', 'agents')
 #: Distinct cost texts kept (costs fall as a run goes on: the cache would grow).
 _COST_TEXTS_KEPT = 100000

@@ -7,7 +7,7 @@ allocation.py, session.py's callers): it answers questions and changes nothing. 
 from __future__ import annotations
 
 import bisect
-from typing import Optional, TYPE_CHECKING
+from typing import Iterable, Optional, TYPE_CHECKING
 
 from .agents import AgentConfig
 from .allocation import assign
@@ -84,6 +84,7 @@ class PlannerView:
         self._arc_items = _Items(HYPERARC, graph.arcs, graph.instances)
         self._plan_cache: tuple[int, list[PlanStep]] = (-1, [])
         self._frame_cache: tuple[int, dict] = (-1, {})
+        self._probe_cache: tuple[int, list[str], bool] = (-1, [], False)
         self._forget_offers()
 
     def _forget_offers(self) -> None:
@@ -145,6 +146,43 @@ class PlannerView:
         if not self.dead_end:
             return None
         return why_unreachable(self, self.graph.root)
+
+    def dead_end_if_available(self, agents: Iterable[str]) -> bool:
+        """Whether the run would still be at a dead end if these agents were available.
+
+        Asked of the cost model itself: the agents are marked available, the costs follow,
+        and both are put back as they were (no revision, nothing logged; the offered items
+        and costs read afterwards are those of the real state). Only a reader that holds
+        the planner, as every reader does, may ask.
+        """
+        state, costs = self._state, self._costs
+        saved = dict(state.unavailable)
+        back = [agent for agent in agents if agent in saved]
+        if not back:
+            return self.dead_end
+        # Asked once per state (every document of a revision asks): the cost model's
+        # version names the state, and after the probe it is two on.
+        version, asked, answer = self._probe_cache
+        if version == costs.version and asked == back:
+            return answer
+        answer = self._probe(back, saved)
+        self._probe_cache = (costs.version, back, answer)
+        return answer
+
+    def _probe(self, back: list[str], saved: dict[str, str]) -> bool:
+        state, costs = self._state, self._costs
+        for agent in back:
+            state.set_available(agent, True)
+        costs.update(*state.take_changes())
+        try:
+            return self.dead_end
+        finally:
+            for agent in back:
+                state.set_available(agent, False, saved[agent])
+            costs.update(*state.take_changes())
+            # The same order as before, for whoever lists them.
+            state.unavailable.clear()
+            state.unavailable.update(saved)
 
     # ------------------------------------------------------------------------------------
     # items
