@@ -70,8 +70,8 @@ def test_not_stuck_no_stuck_object_and_a_true_fraction():
     assert doc['stuck'] is None and not doc['dead_end']
     progress = doc['progress']
     assert 0 < progress['fraction'] < 1
-    assert progress['fraction'] == round(progress['done'] / (progress['done']
-                                                              + progress['remaining']), 4)
+    total = progress['done'] + progress['remaining']
+    assert progress['fraction'] == round(progress['done'] / total, 4)
 
 
 @pytest.mark.parametrize('failures_to_block', [1, 2])
