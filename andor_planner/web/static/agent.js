@@ -77,9 +77,17 @@
     } else {
       name.className = 'action-name idle';
       const availability = (feasible.agents || {})[agent];
+      const stuck = feasible.dead_end && feasible.stuck;
+      const awaited = stuck && stuck.kind === 'waiting_for_agent' ? stuck.agent : null;
       name.textContent = feasible.solved ? 'The task is done' :
-        availability && availability.available === false ? 'You are marked not available' : 'Nothing for you right now';
-      $('action-where').replaceChildren(feasible.solved ? '' : 'The plan has no step for you at the moment; this page changes when it has.');
+        awaited === agent ? 'The task is waiting for you' :
+          availability && availability.available === false ? 'You are marked not available' :
+            awaited ? `Waiting for the ${awaited}` :
+              feasible.dead_end ? 'The task is at a dead end' : 'Nothing for you right now';
+      $('action-where').replaceChildren(feasible.solved ? '' :
+        awaited === agent ? 'You are marked away; when you are back, the task goes on.' :
+          feasible.dead_end ? 'The box above says why, and what can be done.' :
+            'The plan has no step for you at the moment; this page changes when it has.');
       $('action-detail').textContent = '';
     }
   }

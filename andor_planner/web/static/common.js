@@ -122,10 +122,16 @@ const Andor = (() => {
         ? `The planner ${state.planner} is not reachable any more; this is its last state.`
         : `Waiting for the planner ${state.planner} (is it running, on this ROS domain?).`;
     } else if (feasible && feasible.dead_end) {
-      chip.className = 'chip chip-dead';
-      chip.textContent = 'DEAD END';
+      const waiting = isWaiting(feasible);
+      chip.className = waiting ? 'chip chip-waiting' : 'chip chip-dead';
+      chip.textContent = waiting ? 'WAITING' : 'DEAD END';
       banner.hidden = false;
-      banner.textContent = `Dead end: the task can no longer be finished: ${feasible.dead_end_reason}`;
+      banner.className = waiting ? 'banner stuck waiting' : 'banner stuck dead';
+      // Rebuilt with every state: a chain someone opened stays open.
+      const open = Boolean(banner.querySelector('details[open]'));
+      banner.replaceChildren(...stuckParts(feasible));
+      const details = banner.querySelector('details');
+      if (details) details.open = open;
     } else if (feasible && feasible.solved) {
       chip.className = 'chip chip-solved';
       chip.textContent = 'SOLVED';
@@ -139,15 +145,59 @@ const Andor = (() => {
     if (feasible) $('graph-name').textContent = feasible.graph;
   }
 
+  /** Stuck only for want of an agent who is away (~/feasible's stuck.kind). */
+  function isWaiting(feasible) {
+    return Boolean(feasible.stuck && feasible.stuck.kind === 'waiting_for_agent');
+  }
+
+  /** The banner of a stuck run: what it is, the headline, what can be done, and the whole
+   * chain behind a disclosure. A planner without a `stuck` object: its one-line reason. */
+  function stuckParts(feasible) {
+    const stuck = feasible.stuck;
+    if (!stuck) {
+      return [el('strong', { text: 'Dead end: the task can no longer be finished.' }), ' ',
+        el('span', { class: 'stuck-reason', text: feasible.dead_end_reason || '' })];
+    }
+    const waiting = stuck.kind === 'waiting_for_agent';
+    const title = waiting
+      ? `${stuck.waiting[0].toUpperCase()}${stuck.waiting.slice(1)}.`
+      : 'Dead end: the task cannot be finished as things stand.';
+    const remedies = (stuck.remedies || []).map((r) => el('li', { dataset: { action: r.action }, text: r.text }));
+    return [
+      el('div', { class: 'stuck-title', id: 'stuck-title', text: title }),
+      el('p', { class: 'stuck-headline', id: 'stuck-headline', text: stuck.headline }),
+      remedies.length ? el('div', { class: 'stuck-remedies' },
+        el('span', { class: 'stuck-label', text: 'What can be done:' }),
+        el('ul', { id: 'stuck-remedies' }, remedies.map((li, i) => {
+          if (i > 0) li.prepend(el('span', { class: 'or', text: 'or ' }));
+          return li;
+        }))) : null,
+      el('details', { class: 'stuck-details', id: 'stuck-details' },
+        el('summary', { text: 'details: the whole chain' }),
+        el('ol', { class: 'stuck-chain' }, (stuck.chain || []).map((line) => el('li', { text: line })))),
+    ];
+  }
+
   function showProgress(state) {
     const feasible = state.feasible;
     if (!feasible) return;
     const p = feasible.progress || {};
     const total = (p.done || 0) + (p.remaining || 0);
-    $('progress-bar').style.width = `${Math.round(100 * (p.fraction || 0))}%`;
+    const bar = $('progress-bar');
+    const track = bar.parentElement;
+    const stuck = feasible.dead_end || p.fraction === null;
+    // Stuck: no completion is claimed (the planner says fraction null); the track shows
+    // the stuck look instead of a fill.
+    track.className = stuck ? `progress ${isWaiting(feasible) ? 'waiting' : 'dead'}` : 'progress';
+    bar.style.width = stuck ? '0%' : `${Math.round(100 * (p.fraction || 0))}%`;
     const human = feasible.human_needed ? ' · the human is needed' : '';
-    $('progress-text').textContent =
-      `${p.done} of ${total} steps done · remaining cost ${feasible.remaining_cost ?? '–'}${human}`;
+    if (stuck) {
+      const word = isWaiting(feasible) ? feasible.stuck.waiting : 'stuck: the task cannot be finished as things stand';
+      $('progress-text').textContent = `${p.done} steps done · ${word}`;
+    } else {
+      $('progress-text').textContent =
+        `${p.done} of ${total} steps done · remaining cost ${feasible.remaining_cost ?? '–'}${human}`;
+    }
   }
 
   /** Keep a WebSocket to /ws open (reconnecting), and hand each message to `handlers`. */
@@ -175,6 +225,6 @@ const Andor = (() => {
 
   return {
     el, $, fillList, cost, agentTag, scopeParts, post, eventSummary, showAnswer,
-    markApplied, showStatus, showProgress, connect, token,
+    markApplied, showStatus, showProgress, connect, token, isWaiting,
   };
 })();

@@ -55,12 +55,14 @@
   function renderPlan(state) {
     const plan = state.plan;
     const steps = (plan && plan.steps) || [];
-    $('plan-summary').textContent = plan ? `${steps.length} steps left (revision ${plan.revision})` : '';
+    const stuck = plan && plan.dead_end;
+    $('plan-summary').textContent = !plan ? '' : stuck ? `no plan: the task is stuck (revision ${plan.revision})`
+      : `${steps.length} steps left (revision ${plan.revision})`;
     fillList($('plan'), steps.map((step) => el('li', { class: step.feasible ? 'now' : '' },
       el('span', { class: 'kind', text: step.kind === 'node' ? 'node' : 'arc' }),
       el('span', { class: 'grow' }, el('span', { class: 'name', text: step.name }),
         el('div', { class: 'scope', text: readable(step.graph) })),
-      step.agent ? agentTag(step.agent, 'human') : null)), 60, plan ? 'nothing left' : 'waiting for get_plan');
+      step.agent ? agentTag(step.agent, 'human') : null)), 60, !plan ? 'waiting for get_plan' : stuck ? 'none: see the box at the top' : 'nothing left');
   }
 
   function renderEvents(state) {
