@@ -175,8 +175,8 @@ def _first_cause(planner: 'PlannerView') -> Unreachable:
 def _line(planner: 'PlannerView', tree: Unreachable, follow: bool, join) -> str:
     what, verb = _node_words(planner, tree.node)
     causes = _causes_words(planner, tree, follow)
-    line = f'{what} can no longer be {verb}' + (': ' + join(causes) if causes else '')
-    return line[0].upper() + line[1:] + '.'
+    # Not capitalised: a line starts with a name, and names are the graph's as written.
+    return f'{what} can no longer be {verb}' + (': ' + join(causes) if causes else '') + '.'
 
 
 def headline(planner: 'PlannerView', first: Unreachable) -> str:

@@ -220,6 +220,9 @@ def test_a_dead_end_is_shown_with_its_reason(cell, tmp_path):
         watcher.wait_for(lambda: watcher.feasible['dead_end'], 'the dead end')
         wait_page_revision(driver, watcher.feasible['revision'])
         assert text(driver, 'status') == 'DEAD END'
+        # The reason in the planner's words is behind the details (test_dashboard_stuck).
+        assert watcher.feasible['stuck']['headline'] in text(driver, 'banner')
+        driver.find_element('css selector', '#stuck-details summary').click()
         assert watcher.feasible['dead_end_reason'] in text(driver, 'banner')
 
 

@@ -249,3 +249,18 @@ def test_random_runs_stuck_exactly_at_a_dead_end_and_its_kind_holds():
             else:
                 p.report(item.kind, item.name, item.scope)
     assert checked['dead_end'] > 5 and checked['waiting_for_agent'] > 5, checked
+
+
+def test_names_stay_as_the_graph_writes_them(tmp_path):
+    """A line starts with a node's name: not capitalised (names are case-sensitive)."""
+    path = tmp_path / 'Shared.txt'
+    path.write_text('Shared 4 r\nr 0\na 0\nb 0\nc 0\nh1 2 r 1 -\na\nb\nh2 1 a 1 -\nc\n'
+                    'h3 1 b 1 -\nc\n')
+    p = Planner(load_graph(str(path)))
+    assert p.report(NODE, 'c').accepted and p.report(HYPERARC, 'h2').accepted
+    s = stuck(p)
+    assert s['kind'] == 'dead_end'
+    assert s['headline'] == 'b can no longer be produced: h3 needs c, which h2 used up.'
+    assert s['chain'] == ['r can no longer be produced: h1 needs b.',
+                          'b can no longer be produced: h3 needs c, which h2 used up.']
+    assert s['remedies'] == [{'action': 'reset', 'text': 'reset the task and start again'}]

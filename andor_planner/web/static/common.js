@@ -174,7 +174,9 @@ const Andor = (() => {
         }))) : null,
       el('details', { class: 'stuck-details', id: 'stuck-details' },
         el('summary', { text: 'details: the whole chain' }),
-        el('ol', { class: 'stuck-chain' }, (stuck.chain || []).map((line) => el('li', { text: line })))),
+        el('ol', { class: 'stuck-chain' }, (stuck.chain || []).map((line) => el('li', { text: line }))),
+        el('div', { class: 'stuck-raw' }, 'In the planner\'s words: ',
+          el('code', { id: 'stuck-reason', text: feasible.dead_end_reason || '' }))),
     ];
   }
 
