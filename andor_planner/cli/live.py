@@ -9,7 +9,7 @@ import json
 import sys
 from typing import Iterator, Optional
 
-from ..core.reports import parse_availability, parse_report
+from ..core.reports import parse_availability, parse_report, split_scoped_name
 from ..core.problems import ReportFormatError
 from .exits import EXIT_FAILED, EXIT_OK, Failure, NoPlannerExit, UsageError
 from .state_view import event_text, plan_lines, SHOWN_EVENTS, status_lines, watch_line, watch_panel
@@ -52,9 +52,12 @@ def _print_event(event: dict, as_json: bool) -> int:
 def _report_payload(args, extra: Optional[dict] = None) -> dict:
     """The JSON object a report carries, checked here as the planner would read it, so a
     name it could never accept is a usage error before anything is sent."""
-    payload = {'name': args.name}
-    if args.graph is not None:
-        payload['graph'] = args.graph
+    # A name as the planner prints it (TableAssembly:h1:ConnectLegPlate:h2) is sent as its
+    # name and scope: the planner's answer names them so, and is matched on them.
+    name, graph = split_scoped_name(args.name, args.graph)
+    payload = {'name': name}
+    if graph is not None:
+        payload['graph'] = graph
     if args.agent is not None:
         payload['agent'] = args.agent
     try:
