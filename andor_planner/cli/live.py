@@ -21,6 +21,10 @@ def _planner_client(args, **options) -> Iterator:
     --timeout; its errors become exit codes (3: no planner answered, 2: a name that cannot
     be one)."""
     from ..client import BlockingClient, NoPlannerError, PlannerNameError
+    from ..ros.process import domain_id_problem
+    problem = domain_id_problem()
+    if problem is not None:
+        raise UsageError(problem)
     try:
         client = BlockingClient(args.node, args.timeout, **options)
     except PlannerNameError as err:

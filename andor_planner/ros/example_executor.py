@@ -250,6 +250,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     argv = sys.argv if argv is None else argv
     args = parse_arguments(remove_ros_args(argv)[1:])
     try:
+        # Its options are its own (argparse refuses the unknown ones, exit code 2); the
+        # ROS arguments and ROS_DOMAIN_ID are checked as every node's.
         init_ros(argv)
     except RosArgumentsError as err:
         rclpy.logging.get_logger('example_executor').fatal(f'not started: {err}')

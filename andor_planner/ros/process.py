@@ -8,13 +8,16 @@ traceback.
 """
 from __future__ import annotations
 
+import os
 import re
 import signal
-from typing import Callable, Optional, Sequence
+from typing import Callable, Mapping, Optional, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+import rclpy.logging
 from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
 
 from ..core.problems import AndOrError
 # The deferred imports are a room of their own; a node's main calls them through here.
@@ -29,11 +32,73 @@ class RosArgumentsError(AndOrError):
     """The ROS arguments of the command line cannot be used; the message says why."""
 
 
+#: The highest ROS domain id: Fast DDS works its ports out from the id, and above this
+#: they do not fit (rcl takes the id; the node's participant then fails to be made).
+MAX_DOMAIN_ID = 232
+
+
+def domain_id_problem(environ: Optional[Mapping[str, str]] = None) -> Optional[str]:
+    """What is wrong with ``ROS_DOMAIN_ID`` (one line), or None when it is unset, empty or
+    a number from 0 to 232."""
+    value = (os.environ if environ is None else environ).get('ROS_DOMAIN_ID', '')
+    if not value.strip():
+        return None
+    if value.strip().isdigit() and value.strip().isascii() and \
+            int(value) <= MAX_DOMAIN_ID:
+        return None
+    return (f'ROS_DOMAIN_ID={value!r} is not a ROS domain: give a number from 0 to '
+            f'{MAX_DOMAIN_ID} (the same in every shell of the cell), or unset it')
+
+
+def refuse_own_arguments(argv: Sequence[str], prog: str, usage: str,
+                         parameters: Sequence[str] = (),
+                         aliases: Optional[Mapping[str, str]] = None,
+                         logger: Optional[str] = None) -> Optional[int]:
+    """A node's own command line, everything outside ``--ros-args``: a node without
+    options of its own takes none. ``-h``/``--help`` prints `usage` (exit code 0); any
+    other argument is refused, with the ROS parameter it may have meant (exit code 2).
+    None: nothing of its own, start. `parameters` are the node's parameter names;
+    `aliases` map an option (``--graph``) or ``''`` (a bare word) to one of them. The
+    refusal is logged by `logger` (default `prog`), as the node's other start-up errors."""
+    own = remove_ros_args(list(argv))[1:]
+    if not own:
+        return None
+    if '-h' in own or '--help' in own:
+        print(usage)
+        return 0
+    rclpy.logging.get_logger(logger or prog).fatal(
+        f'not started: unknown argument(s) {" ".join(repr(a) for a in own)}; '
+        + _parameter_hint(prog, own, parameters, aliases or {})
+        + f' (`{prog} --help`)')
+    return EXIT_USAGE
+
+
+def _parameter_hint(prog: str, own: list[str], parameters: Sequence[str],
+                    aliases: Mapping[str, str]) -> str:
+    """``set parameters as ROS arguments: prog --ros-args -p port:=18152``."""
+    first = own[0]
+    option, _, value = first.partition('=')
+    if not first.startswith('-'):
+        name, value = aliases.get('', ''), first
+    else:
+        name = aliases.get(option, option.lstrip('-').replace('-', '_'))
+        if not value and len(own) > 1 and not own[1].startswith('-'):
+            value = own[1]
+    if name in parameters:
+        return (f'parameters are ROS arguments: {prog} --ros-args -p '
+                f'{name}:={value or "VALUE"}')
+    return (f'{prog} takes its settings as ROS parameters: {prog} --ros-args -p NAME:=VALUE'
+            + (f' ({", ".join(parameters)})' if parameters else ''))
+
+
 def init_ros(args: Optional[Sequence[str]]) -> None:
-    """`rclpy.init`, with the command line's params files checked first so that a missing
-    or unreadable one, or one that is not YAML, is named with the reason; anything else
-    rcl refuses is raised with rcl's text, without its source locations. Raises
-    RosArgumentsError."""
+    """`rclpy.init`, with the domain id and the command line's params files checked first
+    so that a bad ``ROS_DOMAIN_ID``, or a missing or unreadable params file, or one that
+    is not YAML, is named with the reason; anything else rcl refuses is raised with rcl's
+    text, without its source locations. Raises RosArgumentsError."""
+    problem = domain_id_problem()
+    if problem is not None:
+        raise RosArgumentsError(problem)
     for path in params_files(args or []):
         _check_params_file(path)
     try:
