@@ -4,8 +4,8 @@ A payload is a bare name (``h2``), a JSON string (``"h2"``), a JSON object
 (``{"name": "h2", "graph": "TableAssembly:h1:ConnectLegPlate", "agent": "robot"}``) or a JSON
 list of those. A name may carry its scope, as the planner prints it
 (``TableAssembly:h1:ConnectLegPlate:h2``, alone or as "name" without "graph"): it is read as
-the name and its "graph". A payload that is not of this form is rejected as a whole, before any item of
-it is applied.
+the name and its "graph". A payload that is not of this form is rejected as a whole, before
+any item of it is applied.
 """
 from __future__ import annotations
 
