@@ -4,7 +4,6 @@ on this machine (discovery LOCALHOST, a domain of this test process)."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 
