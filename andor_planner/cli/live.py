@@ -9,7 +9,7 @@ import json
 import sys
 from typing import Iterator, Optional
 
-from ..core.reports import parse_availability, parse_report, split_scoped_name
+from ..core.reports import parse_availability, parse_report, printable, split_scoped_name
 from ..core.problems import ReportFormatError
 from .exits import EXIT_FAILED, EXIT_OK, Failure, NoPlannerExit, UsageError
 from .state_view import event_text, plan_lines, SHOWN_EVENTS, status_lines, watch_line, watch_panel
@@ -37,6 +37,26 @@ def _planner_client(args, **options) -> Iterator:
         client.close()
 
 
+#: What drawing a document of an unexpected shape raises (a field of another type, say).
+_UNREADABLE = (AttributeError, TypeError, ValueError, KeyError, IndexError, OverflowError)
+
+
+def _unexpected(err: Exception) -> Failure:
+    """One line for a document this andor cannot draw (a planner of another version, or
+    someone else publishing on its topics): exit 1, never a traceback."""
+    return Failure('the planner\'s state is not a document this andor can show '
+                   f'({type(err).__name__}: {printable(err)}); is it a planner of this '
+                   'version? (andor status --json prints it as it is)')
+
+
+def _drawn(draw, *args):
+    """`draw(*args)`, a document that cannot be drawn ending the command with one line."""
+    try:
+        return draw(*args)
+    except _UNREADABLE as err:
+        raise _unexpected(err) from None
+
+
 def _interface():
     from ..ros import interface
     return interface
@@ -47,9 +67,9 @@ def _print_event(event: dict, as_json: bool) -> int:
     if as_json:
         print(json.dumps(event, indent=1))
     elif event.get('accepted'):
-        print(event_text(event))
+        print(_drawn(event_text, event))
     else:
-        print(f'andor: {event_text(event)}', file=sys.stderr)
+        print(f'andor: {_drawn(event_text, event)}', file=sys.stderr)
     return EXIT_OK if event.get('accepted') else EXIT_FAILED
 
 
@@ -78,7 +98,7 @@ def cmd_status(args) -> int:
     if args.json:
         print(json.dumps(feasible, indent=1))
     else:
-        print('\n'.join(status_lines(feasible, assignments)))
+        print('\n'.join(_drawn(status_lines, feasible, assignments)))
     return EXIT_OK
 
 
@@ -150,7 +170,7 @@ def live_plan(args) -> int:
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
-        print('\n'.join(plan_lines(doc)))
+        print('\n'.join(_drawn(plan_lines, doc)))
     return EXIT_FAILED if doc.get('dead_end') else EXIT_OK
 
 
@@ -175,13 +195,13 @@ class _Watch:
         self.states_shown += 1
         self.changed = True
         if self.lines:
-            print(watch_line(feasible, assignments), flush=True)
+            print(_drawn(watch_line, feasible, assignments), flush=True)
 
     def on_event(self, event: dict) -> None:
         self.events.append(event)
         self.changed = True
         if self.lines:
-            print(f'event {event_text(event)}', flush=True)
+            print(f'event {_drawn(event_text, event)}', flush=True)
 
     def planner_present(self, present: bool) -> None:
         if present or self.gone or self.feasible is None:
@@ -192,6 +212,9 @@ class _Watch:
             print(f'{self.planner} is gone; waiting for it to come back', flush=True)
 
     def panel(self):
+        return _drawn(self._panel)
+
+    def _panel(self):
         if self.gone:
             from rich.console import Group
             from rich.text import Text

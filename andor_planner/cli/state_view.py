@@ -3,12 +3,18 @@
 Works on the documents only (``~/feasible``, ``~/assignments``, ``~/events``, the plan), as a
 client receives them, so it serves the live verbs and the offline `andor plan` alike and
 needs no ROS. The live panel of `andor watch` is drawn with rich.
+
+Everything in a document came over the wire, from whoever published it: every text drawn
+from one goes through `printable` (a control character never reaches the terminal, see
+core/reports.py), and rich is handed Text objects, never markup (``[/bogus]`` in a name is
+drawn as it is, not parsed).
 """
 from __future__ import annotations
 
 from typing import Iterable, Optional
 
 from ..core.costs import format_cost
+from ..core.reports import printable
 
 #: Rows of the feasible set and of the event log shown before "... and N more".
 SHOWN_FEASIBLE = 12
@@ -64,7 +70,11 @@ def action_text(action: Optional[dict]) -> str:
 
 
 def status_lines(feasible: dict, assignments: Optional[dict]) -> list[str]:
-    """The planner's state for `andor status`."""
+    """The planner's state for `andor status` (printable: see the module's docstring)."""
+    return [printable(line) for line in _status_lines(feasible, assignments)]
+
+
+def _status_lines(feasible: dict, assignments: Optional[dict]) -> list[str]:
     done, total = progress_of(feasible)
     percent = f' ({100 * done // total}%)' if total else ''
     lines = [f'{feasible.get("graph")} (revision {feasible.get("revision")}): '
@@ -87,7 +97,11 @@ def status_lines(feasible: dict, assignments: Optional[dict]) -> list[str]:
 
 
 def plan_lines(doc: dict) -> list[str]:
-    """A plan document as `andor plan` prints it (dead end: its reason)."""
+    """A plan document as `andor plan` prints it (dead end: its reason), printable."""
+    return [printable(line) for line in _plan_lines(doc)]
+
+
+def _plan_lines(doc: dict) -> list[str]:
     if doc.get('dead_end'):
         return [f'dead end: {doc.get("dead_end_reason")}']
     steps = doc.get('steps') or []
@@ -122,7 +136,7 @@ def event_text(event: dict) -> str:
     effects = event.get('effects') or []
     if effects:
         tail += ' [' + '; '.join(effects) + ']'
-    return f'rev {event.get("revision")} {verdict} {what}{where}{by}{tail}'
+    return printable(f'rev {event.get("revision")} {verdict} {what}{where}{by}{tail}')
 
 
 def watch_line(feasible: dict, assignments: Optional[dict]) -> str:
@@ -130,9 +144,10 @@ def watch_line(feasible: dict, assignments: Optional[dict]) -> str:
     done, total = progress_of(feasible)
     agents = ', '.join(f'{agent}: {action_text(action)}'
                        for agent, action in next_actions(assignments))
-    return (f'rev {feasible.get("revision")} {progress_bar(done, total)} {done}/{total} '
-            f'{run_state(feasible)}, remaining cost '
-            f'{cost_text(feasible.get("remaining_cost"))}' + (f'; {agents}' if agents else ''))
+    return printable(f'rev {feasible.get("revision")} {progress_bar(done, total)} '
+                     f'{done}/{total} {run_state(feasible)}, remaining cost '
+                     f'{cost_text(feasible.get("remaining_cost"))}'
+                     + (f'; {agents}' if agents else ''))
 
 
 def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[dict],
@@ -147,8 +162,11 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
     from rich.table import Table
     from rich.text import Text
 
+    def text(value, style: str = '') -> Text:
+        return Text(printable(value), style=style)
+
     if feasible is None:
-        return Panel(Text(f'waiting for {planner} ...'), title='andor watch')
+        return Panel(text(f'waiting for {planner} ...'), title='andor watch')
     done, total = progress_of(feasible)
     state = run_state(feasible)
     style = 'bold green' if feasible.get('solved') else (
@@ -156,9 +174,9 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
     head = Table.grid(padding=(0, 1))
     head.add_row(ProgressBar(total=max(total, 1), completed=done if total else 1, width=40,
                              complete_style='green', finished_style='bold green'),
-                 Text(f'{done}/{total} steps'),
-                 Text(f'remaining cost {cost_text(feasible.get("remaining_cost"))}'),
-                 Text(state, style=style))
+                 text(f'{done}/{total} steps'),
+                 text(f'remaining cost {cost_text(feasible.get("remaining_cost"))}'),
+                 text(state, style))
 
     agents = Table(title='next action', title_justify='left', expand=True)
     agents.add_column('agent', style='bold')
@@ -166,10 +184,10 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
     agents.add_column('cost', justify='right')
     for agent, action in next_actions(assignments):
         if action is None:
-            agents.add_row(agent, Text('-', style='dim'), '')
+            agents.add_row(text(agent), text('-', 'dim'), '')
         else:
-            agents.add_row(agent, f'{action.get("graph")}:{action.get("name")}',
-                           cost_text(action.get('cost')))
+            agents.add_row(text(agent), text(f'{action.get("graph")}:{action.get("name")}'),
+                           text(cost_text(action.get('cost'))))
 
     offered = Table(title='feasible now', title_justify='left', expand=True)
     for column in ('kind', 'item', 'agent'):
@@ -177,8 +195,9 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
     offered.add_column('cost', justify='right')
     items = feasible.get('feasible') or []
     for item in items[:SHOWN_FEASIBLE]:
-        offered.add_row(item.get('kind', ''), f'{item.get("graph")}:{item.get("name")}',
-                        item.get('agent') or '', cost_text(item.get('cost')))
+        offered.add_row(text(item.get('kind', '')), text(f'{item.get("graph")}:'
+                                                         f'{item.get("name")}'),
+                        text(item.get('agent') or ''), text(cost_text(item.get('cost'))))
     if len(items) > SHOWN_FEASIBLE:
         offered.add_row('', Text(f'... and {len(items) - SHOWN_FEASIBLE} more', style='dim'),
                         '', '')
@@ -187,10 +206,9 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
     log.add_column('event')
     shown = list(events)[-SHOWN_EVENTS:]
     for event in shown:
-        log.add_row(Text(event_text(event),
-                         style='green' if event.get('accepted') else 'red'))
+        log.add_row(text(event_text(event), 'green' if event.get('accepted') else 'red'))
     if not shown:
         log.add_row(Text('none since the watch started', style='dim'))
     return Panel(Group(head, agents, offered, log),
-                 title=f'{feasible.get("graph")} at {planner}, revision '
-                       f'{feasible.get("revision")}')
+                 title=text(f'{feasible.get("graph")} at {planner}, revision '
+                            f'{feasible.get("revision")}'))

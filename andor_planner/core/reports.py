@@ -68,6 +68,18 @@ def unprintable_at(value: str) -> Optional[int]:
     return next(i for i, c in enumerate(value) if c == ' ' or not c.isprintable())
 
 
+def printable(text: object) -> str:
+    """`text` (made a str) safe to print on a terminal or in a log: every character a
+    terminal could act on or that would not show (ESC and the other controls, ``\\r``,
+    ``\\b``, a newline, bidirectional overrides, zero-width characters) is written as its
+    Python escape (``\\x1b``, ``\\u202e``). Text from the wire (reasons, names, documents)
+    goes through this before it reaches a terminal or a log line."""
+    text = str(text)
+    if text.isprintable():
+        return text
+    return ''.join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def describe_character(char: str) -> str:
     """A character for a message: its code point and Unicode name (U+200B ZERO WIDTH
     SPACE), never the character itself (it may not show)."""
