@@ -4,6 +4,7 @@ on this machine (discovery LOCALHOST, a domain of this test process)."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -123,3 +124,146 @@ def test_an_empty_node_name_is_refused(tmp_path):
         out = nobody.andor(*verb, '--node', '', node=False)
         assert out.returncode == 2, (verb, out.stderr)
         assert "argument --node: names no planner" in out.stderr
+
+
+# --- 6. terminal and log safety ---------------------------------------------------------
+#: Names rich would read as markup: a closing tag nothing opened (MarkupError) and a style.
+ODD_GRAPH = '''Odd[bold] 3 [reverse]m
+[/bogus]n 0
+mid 0
+[reverse]m 0
+h[red]0 1 mid 1 -
+[/bogus]n
+h1 1 [reverse]m 1 -
+mid
+'''
+#: What a terminal would act on: blink red, carriage return, backspace, a title change.
+EVIL = '\x1b[31;5mEVIL\r\b\x1b]0;PWNED\x07'
+#: A reason as the planner keeps it (white space made one space), printed escaped.
+EVIL_SHOWN = '\\x1b[31;5mEVIL \\x08\\x1b]0;PWNED\\x07'
+
+
+def start_planner(cell: Cell, *parameters: str) -> None:
+    """Start `cell`'s planner with ROS parameters of the test's own."""
+    with open(cell.log, 'w', encoding='utf-8') as log:
+        cell.process = subprocess.Popen(
+            [sys.executable, '-m', 'andor_planner.ros.planner_node', '--ros-args',
+             '-r', f'__ns:={cell.namespace}', *parameters], env=cell.env, stdout=log,
+            stderr=subprocess.STDOUT, start_new_session=True)
+    out = cell.andor('status', '--json', '--timeout', str(WAIT))
+    assert out.returncode == 0, (out.stderr, cell.log.read_text())
+
+
+@pytest.fixture
+def odd_cell(tmp_path):
+    graph = tmp_path / 'odd.txt'
+    graph.write_text(ODD_GRAPH)
+    running = Cell(tmp_path, start=False)
+    start_planner(running, '-p', f'graph_file:={graph}')
+    yield running
+    running.close()
+
+
+def watch_in_a_terminal(cell: Cell, *args: str, then=None) -> tuple[int, bytes]:
+    """Run `andor watch ARGS` on a pseudo-terminal 200 columns wide; `then()` runs once
+    the first picture is drawn. Returns the exit code and every byte it wrote."""
+    import fcntl
+    import pty
+    import select
+    import struct
+    import termios
+    import time
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack('HHHH', 60, 200, 0, 0))
+    env = dict(cell.env, TERM='xterm-256color', COLUMNS='200', LINES='60')
+    env.pop('NO_COLOR', None)
+    process = subprocess.Popen(cell.command('watch', *args, '--node', cell.node, '--timeout',
+                                            str(WAIT)), stdin=slave, stdout=slave,
+                               stderr=slave, env=env, cwd=ROOT, start_new_session=True)
+    os.close(slave)
+    output, deadline, prompted = b'', time.monotonic() + PROCESS_LIMIT, then is None
+    try:
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([master], [], [], 0.5)
+            if ready:
+                try:
+                    chunk = os.read(master, 65536)
+                except OSError:       # the child closed the terminal: it has ended
+                    break
+                if not chunk:
+                    break
+                output += chunk
+                if not prompted and b'revision' in output:
+                    prompted = True
+                    then()
+            elif process.poll() is not None:
+                break
+        return process.wait(timeout=PROCESS_LIMIT), output
+    finally:
+        if process.poll() is None:
+            process.kill()
+        os.close(master)
+
+
+def test_watch_draws_markup_in_names_as_text_on_a_terminal(odd_cell):
+    code, output = watch_in_a_terminal(odd_cell, '--once')
+    text = output.decode('utf-8', 'replace')
+    assert code == 0, text
+    assert 'MarkupError' not in text and 'Traceback' not in text, text
+    assert 'Odd[bold]:[/bogus]n' in text and 'Odd[bold] at' in text, text
+
+
+def test_control_characters_from_the_wire_never_reach_a_terminal_or_the_log(odd_cell):
+    def send_evil() -> None:
+        away = odd_cell.andor('availability', 'human', '--unavailable', '--reason', EVIL,
+                              '--timeout', str(WAIT))
+        assert away.returncode == 0, away.stderr
+        assert EVIL_SHOWN in away.stdout and '\x1b' not in away.stdout, away.stdout
+        send_bare(odd_cell, 'node', EVIL)    # refused whole: the event names its start
+        # A third state, drawn with the events of the two before it (long arrived).
+        back = odd_cell.andor('availability', 'human', '--available', '--timeout', str(WAIT))
+        assert back.returncode == 0, back.stderr
+
+    # The rich panel on a terminal: the names, the events with EVIL in them, escaped.
+    code, output = watch_in_a_terminal(odd_cell, '--count', '3', then=send_evil)
+    assert code == 0, output
+    assert EVIL.encode() not in output and b'\x1b]0;PWNED' not in output, output
+    assert b'\\x1b[31;5mEVIL' in output, output
+    # Line by line, and `andor status`: the reason is in the state (a dead end or not).
+    lines = odd_cell.andor('watch', '--once', '--lines', '--timeout', str(WAIT))
+    status = odd_cell.andor('status', '--timeout', str(WAIT))
+    for out in (lines, status):
+        assert out.returncode == 0, out.stderr
+        assert '\x1b' not in out.stdout and '\r' not in out.stdout, out.stdout
+    # The planner's own log lines quote names and reasons escaped.
+    assert '\x1b[31;5m' not in odd_cell.log.read_text()
+
+
+def test_status_and_watch_refuse_a_document_they_cannot_show_in_one_line(tmp_path):
+    """A stand-in publishes a ~/feasible of another shape on the planner's topics."""
+    cell = Cell(tmp_path, start=False)
+    script = ('import json, sys, time\n'
+              'import rclpy\n'
+              'from std_msgs.msg import String\n'
+              'from andor_planner.ros.interface import LATCHED_QOS\n'
+              'rclpy.init()\n'
+              f'node = rclpy.create_node("andor_planner", namespace={cell.namespace!r})\n'
+              'doc = {"revision": 1, "graph": "X", "progress": [1, 2], "feasible": 3}\n'
+              'for topic in ("~/feasible", "~/assignments"):\n'
+              '    node.create_publisher(String, topic, LATCHED_QOS).publish(\n'
+              '        String(data=json.dumps(dict(doc, assignments=[1]))))\n'
+              'print("up", flush=True)\n'
+              'rclpy.spin(node)\n')
+    stand_in = subprocess.Popen([sys.executable, '-c', script], env=cell.env, cwd=ROOT,
+                                stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert stand_in.stdout.readline() == 'up\n'
+        for verb in (['status'], ['watch', '--once', '--lines']):
+            out = cell.andor(*verb, '--timeout', str(WAIT))
+            assert out.returncode == 1, (verb, out.stdout, out.stderr)
+            assert out.stderr.startswith("andor: the planner's state is not a document "
+                                         'this andor can show'), out.stderr
+            assert len(out.stderr.splitlines()) == 1 and 'Traceback' not in out.stderr
+    finally:
+        stand_in.terminate()
+        stand_in.wait(timeout=20)
