@@ -31,6 +31,7 @@ def _planner_client(args, **options) -> Iterator:
         raise UsageError(str(err)) from None
     try:
         yield client
+        _warn_of_twins(client)
     except NoPlannerError as err:
         raise NoPlannerExit(str(err)) from None
     finally:
@@ -55,6 +56,16 @@ def _drawn(draw, *args):
         return draw(*args)
     except _UNREADABLE as err:
         raise _unexpected(err) from None
+
+
+def _warn_of_twins(client) -> None:
+    """Say so when more than one planner of the name publishes its state: each answers
+    every report, and what was printed may be either's."""
+    topic = client.client.topic(_interface().FEASIBLE)
+    count = client.node.count_publishers(topic)
+    if count > 1:
+        print(f'andor: warning: {count} planners publish {topic}; each takes every report '
+              'and the answer shown may be either\'s: stop all but one', file=sys.stderr)
 
 
 def _interface():

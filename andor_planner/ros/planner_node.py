@@ -56,7 +56,8 @@ from .node_log import (graph_warnings, OFFERED_LOGGED, ProgressLog, ready_line,
 from .parameters import (apply_run_time, declare_and_load, load_task_graph, LoadedGraph,
                          open_session, PARAMETERS, PlannerConfigError)
 from .process import (defer_unused_imports, EXIT_USAGE, ignore_late_interrupts, init_ros,
-                      refuse_own_arguments, RosArgumentsError, spin_until_shutdown)
+                      refuse_own_arguments, RosArgumentsError, running_twin,
+                      spin_until_shutdown)
 from .report_queue import Admission, MAX_BATCH, ReportQueue
 from .share import find_share_directory, ShareNotFoundError
 from .state_out import StateOutput
@@ -483,6 +484,12 @@ def main(args: Optional[list[str]] = None) -> int:
     if untuned:
         logger.info(untuned)
     try:
+        # Two planners of one name on one domain would both answer every report.
+        twin = running_twin(NODE_NAME, FEASIBLE)
+        if twin is not None:
+            logger.fatal(f'not started: {twin}')
+            rclpy.try_shutdown()
+            return 1
         node = PlannerNode(freeze_long_lived=True)
     except PlannerConfigError as err:
         for line in err.lines:

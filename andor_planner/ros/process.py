@@ -11,13 +11,13 @@ from __future__ import annotations
 import os
 import re
 import signal
+import time
 from typing import Callable, Mapping, Optional, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 import rclpy.logging
 from rclpy.node import Node
-from rclpy.utilities import remove_ros_args
 
 from ..core.problems import AndOrError
 # The deferred imports are a room of their own; a node's main calls them through here.
@@ -50,6 +50,22 @@ def domain_id_problem(environ: Optional[Mapping[str, str]] = None) -> Optional[s
             f'{MAX_DOMAIN_ID} (the same in every shell of the cell), or unset it')
 
 
+def own_arguments(argv: Sequence[str]) -> list[str]:
+    """The arguments of a command line (program name first) outside its ``--ros-args``
+    sections (each ends at ``--`` or at the end), as rcl splits them. Read here rather
+    than with rclpy's remove_ros_args, which fails on a params file it cannot parse
+    before `init_ros` could say why."""
+    own, in_ros_args = [], False
+    for token in list(argv)[1:]:
+        if token == '--ros-args':
+            in_ros_args = True
+        elif in_ros_args and token == '--':
+            in_ros_args = False
+        elif not in_ros_args:
+            own.append(token)
+    return own
+
+
 def refuse_own_arguments(argv: Sequence[str], prog: str, usage: str,
                          parameters: Sequence[str] = (),
                          aliases: Optional[Mapping[str, str]] = None,
@@ -60,7 +76,7 @@ def refuse_own_arguments(argv: Sequence[str], prog: str, usage: str,
     None: nothing of its own, start. `parameters` are the node's parameter names;
     `aliases` map an option (``--graph``) or ``''`` (a bare word) to one of them. The
     refusal is logged by `logger` (default `prog`), as the node's other start-up errors."""
-    own = remove_ros_args(list(argv))[1:]
+    own = own_arguments(argv)
     if not own:
         return None
     if '-h' in own or '--help' in own:
@@ -89,6 +105,34 @@ def _parameter_hint(prog: str, own: list[str], parameters: Sequence[str],
                 f'{name}:={value or "VALUE"}')
     return (f'{prog} takes its settings as ROS parameters: {prog} --ros-args -p NAME:=VALUE'
             + (f' ({", ".join(parameters)})' if parameters else ''))
+
+
+#: How long a starting planner looks for another of its name on the domain: discovery on
+#: one machine takes under 0.4 s as a rule (2.5 s was seen under load).
+TWIN_WAIT = 1.0
+
+
+def running_twin(name: str, topic: str, wait: float = TWIN_WAIT) -> Optional[str]:
+    """Why a node `name` (remapped as the command line says) must not start: another node
+    of its fully qualified name publishes its `topic` on the domain (found within `wait`
+    seconds); None when none does. Looks with a hidden probe of that very name, which has
+    no endpoints of its own and is gone when this returns."""
+    from .interface import planner_topic
+    probe = Node(name, start_parameter_services=False, enable_rosout=False)
+    try:
+        qualified = probe.get_fully_qualified_name()
+        watched = planner_topic(qualified, topic)
+        deadline = time.monotonic() + wait
+        while probe.count_publishers(watched) == 0:
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.05)
+        domain = os.environ.get('ROS_DOMAIN_ID') or '0'
+        return (f'another {qualified} is running on ROS domain {domain} (it publishes '
+                f'{watched}); stop it, or start this one under another name or namespace '
+                '(--ros-args -r __ns:=/cell2)')
+    finally:
+        probe.destroy_node()
 
 
 def init_ros(args: Optional[Sequence[str]]) -> None:
