@@ -267,3 +267,42 @@ def test_status_and_watch_refuse_a_document_they_cannot_show_in_one_line(tmp_pat
     finally:
         stand_in.terminate()
         stand_in.wait(timeout=20)
+
+
+# --- 5. one planner of a name on a domain ---------------------------------------------------
+def test_a_second_planner_of_the_same_name_refuses_to_start(cell):
+    second = subprocess.run(
+        [sys.executable, '-m', 'andor_planner.ros.planner_node', '--ros-args', '-r',
+         f'__ns:={cell.namespace}'], capture_output=True, text=True, timeout=PROCESS_LIMIT,
+        env=cell.env, cwd=ROOT)
+    assert second.returncode == 1, second.stderr
+    lines = second.stderr.splitlines()
+    assert len(lines) == 1 and f'not started: another {cell.node} is running' in lines[0], \
+        second.stderr
+    # The first goes on, alone.
+    status = cell.andor('status', '--timeout', str(WAIT))
+    assert status.returncode == 0 and 'warning' not in status.stderr, status.stderr
+
+
+def test_the_live_verbs_warn_when_two_planners_publish_under_one_name(cell):
+    script = ('import rclpy\n'
+              'from std_msgs.msg import String\n'
+              'from andor_planner.ros.interface import LATCHED_QOS\n'
+              'rclpy.init()\n'
+              f'node = rclpy.create_node("stand_in", namespace={cell.namespace!r})\n'
+              f'node.create_publisher(String, {cell.node + "/feasible"!r}, LATCHED_QOS)\n'
+              'print("up", flush=True)\n'
+              'rclpy.spin(node)\n')
+    stand_in = subprocess.Popen([sys.executable, '-c', script], env=cell.env, cwd=ROOT,
+                                stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert stand_in.stdout.readline() == 'up\n'
+        for _ in range(3):      # the stand-in's publisher may be discovered a little late
+            status = cell.andor('status', '--timeout', str(WAIT))
+            if 'warning' in status.stderr:
+                break
+        assert status.returncode == 0, status.stderr
+        assert f'andor: warning: 2 planners publish {cell.node}/feasible' in status.stderr
+    finally:
+        stand_in.terminate()
+        stand_in.wait(timeout=20)
