@@ -306,3 +306,33 @@ def test_the_live_verbs_warn_when_two_planners_publish_under_one_name(cell):
     finally:
         stand_in.terminate()
         stand_in.wait(timeout=20)
+
+
+# --- 7. andor replay agrees with the node -------------------------------------------------
+def test_replay_prints_what_a_node_resuming_the_journal_publishes(tmp_path):
+    journal = tmp_path / 'run.journal'
+    cell = Cell(tmp_path, start=False)
+    try:
+        start_planner(cell, '-p', f'journal_file:={journal}')
+        steps = [('report', 'node', 'Plate_initialPose'),
+                 ('availability', 'human', '--unavailable', '--reason', 'on a call'),
+                 ('reset',),       # a new segment, counting on from its revision
+                 ('report', 'node', 'Plate_initialPose'),
+                 ('report', 'node', 'Leg1_initialPose')]
+        for step in steps:
+            out = cell.andor(*step, '--timeout', str(WAIT))
+            assert out.returncode == 0, (step, out.stderr)
+        cell.close()
+        replayed = program('andor', 'replay', str(journal), '--json', env=cell.env)
+        assert replayed.returncode == 0, replayed.stderr
+        offline = json.loads(replayed.stdout)
+        text = program('andor', 'replay', str(journal), env=cell.env).stdout
+        start_planner(cell, '-p', f'journal_file:={journal}')
+        live = json.loads(cell.andor('status', '--json', '--timeout', str(WAIT)).stdout)
+    finally:
+        cell.close()
+    assert live['revision'] == offline['revision'] > len(steps) - 2, (live, offline)
+    assert live['agents'] == offline['agents']
+    assert offline['agents']['human'] == {'available': False, 'reason': 'on a call'}
+    assert live['feasible'] == offline['feasible']
+    assert f'revision {live["revision"]}' in text and 'unavailable: human (on a call)' in text
