@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+from typing import Optional
 
 import pytest
 
@@ -164,14 +165,19 @@ def odd_cell(tmp_path):
     running.close()
 
 
-def watch_in_a_terminal(cell: Cell, *args: str, then=None) -> tuple[int, bytes]:
-    """Run `andor watch ARGS` on a pseudo-terminal 200 columns wide; `then()` runs once
-    the first picture is drawn. Returns the exit code and every byte it wrote."""
+def watch_in_a_terminal(cell: Cell, *args: str, then=None,
+                        until: bytes = b'') -> tuple[int, bytes]:
+    """Run `andor watch ARGS` on a pseudo-terminal 200 columns wide; `then()` runs (on a
+    thread: the terminal is read meanwhile) once the first picture is drawn; once it has
+    returned and `until` is in the output, the watch gets Ctrl-C. Returns the exit code
+    and every byte it wrote."""
     import fcntl
     import pty
     import select
+    import signal
     import struct
     import termios
+    import threading
     import time
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack('HHHH', 60, 200, 0, 0))
@@ -181,10 +187,19 @@ def watch_in_a_terminal(cell: Cell, *args: str, then=None) -> tuple[int, bytes]:
                                             str(WAIT)), stdin=slave, stdout=slave,
                                stderr=slave, env=env, cwd=ROOT, start_new_session=True)
     os.close(slave)
-    output, deadline, prompted = b'', time.monotonic() + PROCESS_LIMIT, then is None
+    output, deadline = b'', time.monotonic() + PROCESS_LIMIT
+    helper: Optional[threading.Thread] = None
+    failures: list[BaseException] = []
+
+    def run_then() -> None:
+        try:
+            then()
+        except BaseException as err:  # noqa: B902 - reported by the caller's thread
+            failures.append(err)
+    interrupted = False
     try:
         while time.monotonic() < deadline:
-            ready, _, _ = select.select([master], [], [], 0.5)
+            ready, _, _ = select.select([master], [], [], 0.2)
             if ready:
                 try:
                     chunk = os.read(master, 65536)
@@ -193,11 +208,16 @@ def watch_in_a_terminal(cell: Cell, *args: str, then=None) -> tuple[int, bytes]:
                 if not chunk:
                     break
                 output += chunk
-                if not prompted and b'revision' in output:
-                    prompted = True
-                    then()
             elif process.poll() is not None:
                 break
+            if then is not None and helper is None and b'revision' in output:
+                helper = threading.Thread(target=run_then, daemon=True)
+                helper.start()
+            if helper is not None and not helper.is_alive() and not interrupted and (
+                    failures or until in output):
+                interrupted = True
+                os.killpg(process.pid, signal.SIGINT)
+        assert not failures, failures
         return process.wait(timeout=PROCESS_LIMIT), output
     finally:
         if process.poll() is None:
@@ -220,12 +240,10 @@ def test_control_characters_from_the_wire_never_reach_a_terminal_or_the_log(odd_
         assert away.returncode == 0, away.stderr
         assert EVIL_SHOWN in away.stdout and '\x1b' not in away.stdout, away.stdout
         send_bare(odd_cell, 'node', EVIL)    # refused whole: the event names its start
-        # A third state, drawn with the events of the two before it (long arrived).
-        back = odd_cell.andor('availability', 'human', '--available', '--timeout', str(WAIT))
-        assert back.returncode == 0, back.stderr
 
     # The rich panel on a terminal: the names, the events with EVIL in them, escaped.
-    code, output = watch_in_a_terminal(odd_cell, '--count', '3', then=send_evil)
+    code, output = watch_in_a_terminal(odd_cell, then=send_evil,
+                                       until=b'\\x1b[31;5mEVIL \\x08')
     assert code == 0, output
     assert EVIL.encode() not in output and b'\x1b]0;PWNED' not in output, output
     assert b'\\x1b[31;5mEVIL' in output, output
