@@ -256,19 +256,25 @@ def cmd_replay(args) -> int:
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
-        print(f'{args.journal}: {applied} entries replayed on {graph_file}, revision '
-              f'{doc["revision"]}')
-        away = [f'{agent} ({state["reason"]})' if state['reason'] else agent
-                for agent, state in doc['agents'].items() if not state['available']]
-        if away:
-            print(printable('unavailable: ' + ', '.join(away)))
-        print(f'solved: {doc["solved"]}, dead end: {doc["dead_end"]}, remaining cost: '
-              f'{_fmt(planner.remaining_cost)}, progress {doc["progress"]["done"]}/'
-              f'{doc["progress"]["done"] + doc["progress"]["remaining"]}')
-        for item in doc['feasible']:
-            print(f'  feasible {item["kind"]:<8} {item["graph"]} {item["name"]} cost '
-                  f'{_fmt(item["cost"])}')
+        head = f'{args.journal}: {applied} entries replayed on {graph_file}'
+        print('\n'.join(_replay_lines(head, doc, planner)))
     return EXIT_OK
+
+
+def _replay_lines(head: str, doc: dict, planner: Planner) -> list[str]:
+    """What `andor replay` prints: the revision, who is away, the status, what is feasible."""
+    lines = [f'{head}, revision {doc["revision"]}']
+    away = [f'{agent} ({state["reason"]})' if state['reason'] else agent
+            for agent, state in doc['agents'].items() if not state['available']]
+    if away:
+        lines.append(printable('unavailable: ' + ', '.join(away)))
+    progress = doc['progress']
+    lines.append(f'solved: {doc["solved"]}, dead end: {doc["dead_end"]}, remaining cost: '
+                 f'{_fmt(planner.remaining_cost)}, progress {progress["done"]}/'
+                 f'{progress["done"] + progress["remaining"]}')
+    lines += [f'  feasible {item["kind"]:<8} {item["graph"]} {item["name"]} cost '
+              f'{_fmt(item["cost"])}' for item in doc['feasible']]
+    return lines
 
 
 def cmd_dot(args) -> int:
