@@ -114,10 +114,13 @@ TWIN_WAIT = 1.0
 
 def running_twin(name: str, topic: str, wait: float = TWIN_WAIT) -> Optional[str]:
     """Why a node `name` (remapped as the command line says) must not start: another node
-    of its fully qualified name publishes its `topic` on the domain (found within `wait`
-    seconds); None when none does. Looks with a hidden probe of that very name, which has
-    no endpoints of its own and is gone when this returns."""
-    from .interface import planner_topic
+    of its fully qualified name publishes its latched `topic` on the domain; None when
+    none does. Looks with a hidden probe of that very name, gone when this returns: for
+    `wait` seconds for a publisher, then, if there is one, for its latest message. A
+    planner killed a moment ago is still listed until its lease ends (about 20 s) but
+    sends nothing, so a restart is not refused."""
+    from std_msgs.msg import String
+    from .interface import LATCHED_QOS, planner_topic
     probe = Node(name, start_parameter_services=False, enable_rosout=False)
     try:
         qualified = probe.get_fully_qualified_name()
@@ -127,6 +130,13 @@ def running_twin(name: str, topic: str, wait: float = TWIN_WAIT) -> Optional[str
             if time.monotonic() >= deadline:
                 return None
             time.sleep(0.05)
+        heard: list[object] = []
+        probe.create_subscription(String, watched, heard.append, LATCHED_QOS)
+        deadline = time.monotonic() + 2 * wait
+        while not heard and time.monotonic() < deadline:
+            rclpy.spin_once(probe, timeout_sec=0.05)
+        if not heard:
+            return None
         domain = os.environ.get('ROS_DOMAIN_ID') or '0'
         return (f'another {qualified} is running on ROS domain {domain} (it publishes '
                 f'{watched}); stop it, or start this one under another name or namespace '
