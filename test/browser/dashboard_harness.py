@@ -201,6 +201,15 @@ class Cell:
 
         return wait_until(seen, f'the dashboard to show revision {revision}')
 
+    def started(self, *dashboard_parameters: str) -> 'Cell':
+        """A planner, a dashboard following it (with these parameters) and the watcher,
+        once the dashboard shows the planner's current revision."""
+        self.start_planner()
+        self.start_dashboard(*dashboard_parameters)
+        self.watch()
+        self.wait_dashboard_sees(self.watcher.feasible['revision'])
+        return self
+
     def close(self) -> None:
         if self._ros is not None:
             self._ros.close()

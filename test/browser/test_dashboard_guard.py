@@ -44,14 +44,6 @@ from dashboard_harness import (Cell, chromium, entry_point, get_json, post_json,
 _WS_TIMEOUT = aiohttp.ClientWSTimeout(ws_receive=None, ws_close=TIMEOUT)
 
 
-def started(cell: Cell, *dashboard_parameters: str) -> Cell:
-    cell.start_planner()
-    cell.start_dashboard(*dashboard_parameters)
-    cell.watch()
-    cell.wait_dashboard_sees(cell.watcher.feasible['revision'])
-    return cell
-
-
 def port_of(cell: Cell) -> int:
     return urllib.parse.urlsplit(cell.url).port
 
@@ -86,7 +78,7 @@ def open_files(pid: int) -> int:
 # ----------------------------------------------------------------------------------------
 # 1. DNS rebinding: the Host header
 def test_a_foreign_host_is_refused_on_every_request_and_changes_nothing(cell):
-    started(cell)
+    cell.started()
     port = port_of(cell)
     events = len(cell.watcher.events)
     for method, path, body in (('GET', '/', None), ('GET', '/api/state', None),
@@ -115,7 +107,7 @@ def test_a_foreign_host_is_refused_on_every_request_and_changes_nothing(cell):
 
 
 def test_allowed_hosts_names_more_hosts(cell):
-    started(cell, 'allowed_hosts:=["cell-pc.example", "proxy.example:443"]')
+    cell.started('allowed_hosts:=["cell-pc.example", "proxy.example:443"]')
     port = port_of(cell)
     assert request(cell, 'GET', '/api/state', host=f'cell-pc.example:{port}')[0] == 200
     assert request(cell, 'GET', '/api/state', host='proxy.example:443')[0] == 200
@@ -165,7 +157,7 @@ async def _first_message(url: str, origin: Optional[str]) -> dict:
 
 
 def test_the_websocket_refuses_another_sites_origin(cell):
-    started(cell)
+    cell.started()
     ws_url = cell.url.replace('http://', 'ws://') + 'ws'
     for origin in ('http://evil.example', 'null', cell.url.rstrip('/') + '.evil.example'):
         try:
@@ -182,7 +174,7 @@ def test_the_websocket_refuses_another_sites_origin(cell):
 # ----------------------------------------------------------------------------------------
 # 3. No framing, no sniffing, a Content-Security-Policy the pages live with
 def test_every_response_carries_the_security_headers(cell):
-    started(cell)
+    cell.started()
     for method, path, body, status in (
             ('GET', '/', None, 200), ('GET', '/agent/robot', None, 200),
             ('GET', '/static/dashboard.js', None, 200), ('GET', '/api/state', None, 200),
@@ -197,7 +189,7 @@ def test_every_response_carries_the_security_headers(cell):
 
 
 def test_the_pages_work_under_their_policy_in_chromium(cell):
-    started(cell)
+    cell.started()
     with chromium() as driver:
         for path in ('', 'agent/robot'):
             driver.get(cell.url + path)
@@ -300,7 +292,7 @@ class _Reader(threading.Thread):
 
 
 def test_a_websocket_client_that_never_reads_is_dropped_and_memory_stays_bounded(cell):
-    started(cell)
+    cell.started()
     pid = cell.dashboard.pid
     port = port_of(cell)
     reader = _Reader(cell.url.replace('http://', 'ws://') + 'ws')
@@ -345,7 +337,7 @@ def test_a_websocket_client_that_never_reads_is_dropped_and_memory_stays_bounded
 # ----------------------------------------------------------------------------------------
 # 5. Slow sockets: header timeout, connection limit
 def test_slow_sockets_do_not_starve_a_normal_request(cell):
-    started(cell)
+    cell.started()
     pid = cell.dashboard.pid
     port = port_of(cell)
     files_before = open_files(pid)
@@ -452,7 +444,7 @@ def test_a_token_file_of_mode_0600_is_taken_and_never_shown(cell, tmp_path):
     path = tmp_path / 'dashboard.token'
     path.write_text(token + '\n')
     path.chmod(0o600)
-    started(cell, f'token_file:={path}')
+    cell.started(f'token_file:={path}')
     report = {'kind': 'node', 'name': 'Plate_initialPose'}
     assert post_json(cell.url + 'api/report', report)[0] == 401
     status, answer = post_json(cell.url + 'api/report', report,
@@ -468,7 +460,7 @@ def test_a_token_file_of_mode_0600_is_taken_and_never_shown(cell, tmp_path):
 def test_a_token_in_the_environment_is_taken_and_never_shown(cell):
     token = 'env-token-5b8d01aa'
     cell.env['ANDOR_DASHBOARD_TOKEN'] = token
-    started(cell)
+    cell.started()
     status, answer = post_json(cell.url + 'api/undo', {},
                                headers={'Authorization': f'Bearer {token}'})
     assert status == 409, answer     # through (nothing to undo)
@@ -565,7 +557,7 @@ def test_a_token_parameter_or_a_readable_token_file_stops_the_dashboard(cell, tm
 # ----------------------------------------------------------------------------------------
 # 7. Events and state bounded in size
 def test_a_huge_event_is_summarised_and_the_state_stays_bounded(cell):
-    started(cell)
+    cell.started()
     # A huge event on the planner's ~/events, as one report on a huge graph makes.
     publisher = cell.watcher.create_publisher(
         String, f'{cell.planner_name}/{EVENTS}', EVENTS_QOS)
@@ -612,7 +604,7 @@ def test_bounded_state_cuts_the_lists_until_it_fits():
 # ----------------------------------------------------------------------------------------
 # 8, 9. Malformed reports and deep JSON: 400 at once
 def test_a_report_the_planner_would_refuse_as_malformed_is_answered_400_at_once(cell):
-    started(cell)
+    cell.started()
     events = len(cell.watcher.events)
     for body in ({'kind': 'node', 'name': 'a b'},
                  {'kind': 'hyperarc', 'name': 'h0\u200b', 'agent': 'robot'},
@@ -635,7 +627,7 @@ def test_a_report_the_planner_would_refuse_as_malformed_is_answered_400_at_once(
 
 
 def test_deeply_nested_json_is_a_400_json_error(cell):
-    started(cell)
+    cell.started()
     for body in (b'{"a":' * 100_000, b'[' * 100_000 + b']' * 100_000,
                  b'{"kind": "node", "name": "x", "graph": ' + b'[' * 40 + b']' * 40 + b'}'):
         status, headers, answer = request(cell, 'POST', '/api/report', body=body[:60_000])

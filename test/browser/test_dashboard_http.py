@@ -16,21 +16,13 @@ import pytest
 
 from andor_planner.web.server import is_loopback, MAX_BODY_BYTES, server_token
 
-from dashboard_harness import Cell, entry_point, get_json, post_json, TIMEOUT, wait_until
+from dashboard_harness import entry_point, get_json, post_json, TIMEOUT, wait_until
 
 LEG1 = 'TableAssembly:h1:ConnectLegPlate'
 
 
-def started(cell: Cell, *dashboard_parameters: str) -> Cell:
-    cell.start_planner()
-    cell.start_dashboard(*dashboard_parameters)
-    cell.watch()
-    cell.wait_dashboard_sees(cell.watcher.feasible['revision'])
-    return cell
-
-
 def test_api_state_holds_the_planners_latest_documents(cell):
-    started(cell)
+    cell.started()
     state = cell.state()
     assert state['planner'] == cell.planner_name and state['connected'] is True
     assert state['feasible'] == cell.watcher.feasible
@@ -59,7 +51,7 @@ def picture_if_drawn(url: str) -> Optional[dict]:
 
 
 def test_a_report_is_answered_with_the_planners_event(cell):
-    started(cell)
+    cell.started()
     status, answer = post_json(cell.url + 'api/report',
                                {'kind': 'node', 'name': 'Plate_initialPose'})
     assert status == 200, answer
@@ -83,7 +75,7 @@ def test_a_report_is_answered_with_the_planners_event(cell):
 
 
 def test_undo_and_reset_go_through_the_planners_services(cell):
-    started(cell)
+    cell.started()
     status, answer = post_json(cell.url + 'api/undo', {})
     assert status == 409 and answer['success'] is False, answer
     assert 'nothing to undo' in answer['event']['reason']
@@ -123,7 +115,7 @@ def test_undo_and_reset_go_through_the_planners_services(cell):
 ])
 def test_bad_requests_get_a_clear_error_and_change_nothing(cell, body, content_type, status,
                                                            error):
-    started(cell)
+    cell.started()
     before = cell.watcher.feasible
     events = len(cell.watcher.events)
     code, answer = post_json(cell.url + 'api/report', body, content_type=content_type)
@@ -134,7 +126,7 @@ def test_bad_requests_get_a_clear_error_and_change_nothing(cell, body, content_t
 
 
 def test_a_request_from_another_web_site_is_refused(cell):
-    started(cell)
+    cell.started()
     status, answer = post_json(cell.url + 'api/reset', {},
                                headers={'Origin': 'http://elsewhere.example'})
     assert status == 403 and 'not accepted' in answer['error'], answer
@@ -149,7 +141,7 @@ def test_with_a_token_every_change_needs_it(cell, tmp_path):
     token_file = tmp_path / 'token'
     token_file.write_text('s3cret\n')
     token_file.chmod(0o600)
-    started(cell, f'token_file:={token_file}')
+    cell.started(f'token_file:={token_file}')
     report = {'kind': 'node', 'name': 'Plate_initialPose'}
     for headers in ({}, {'Authorization': 'Bearer wrong'}, {'Authorization': 's3cret'}):
         status, answer = post_json(cell.url + 'api/report', report, headers=headers)
@@ -190,7 +182,7 @@ def test_without_a_planner_the_dashboard_says_so(cell):
 
 
 def test_failure_reports_are_refused_where_the_planner_takes_none(cell):
-    started(cell)
+    cell.started()
     if cell.watcher.takes_failures():
         pytest.skip('this planner takes failure reports; test_dashboard_pages covers them')
     wait_until(lambda: cell.state()['failures_supported'] is False, 'the watch')
