@@ -269,6 +269,22 @@ def chromium(width: int = 1440, height: int = 1000) -> Iterator[object]:
         driver.quit()
 
 
+def open_stuck_details(driver, timeout: float = TIMEOUT) -> None:
+    """Click the stuck banner's "details" open, as a person would. The banner is drawn again
+    when a late document arrives (the plan, the picture): a summary found just before that
+    is gone when clicked, so it is found again until the details are open."""
+    from selenium.common.exceptions import StaleElementReferenceException
+
+    def opened() -> bool:
+        try:
+            driver.find_element('css selector', '#stuck-details summary').click()
+        except StaleElementReferenceException:
+            return False
+        return bool(driver.execute_script(
+            "const d = document.getElementById('stuck-details'); return d && d.open;"))
+    wait_until(opened, 'the stuck banner\'s details open', timeout)
+
+
 def page_revision(driver) -> Optional[int]:
     value = driver.execute_script('return document.body.dataset.revision || null;')
     return None if value is None else int(value)

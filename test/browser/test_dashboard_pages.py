@@ -18,8 +18,8 @@ import pytest
 
 from andor_planner.core.generate import write_table
 
-from dashboard_harness import (chromium, missing, page_revision, post_json, save_screenshot,
-                               wait_page_revision, wait_until)
+from dashboard_harness import (chromium, missing, open_stuck_details, page_revision,
+                               post_json, save_screenshot, wait_page_revision, wait_until)
 
 LEG1 = 'TableAssembly:h1:ConnectLegPlate'
 #: Selenium's By.ID, spelled out so that this module imports without selenium (the tests
@@ -222,7 +222,7 @@ def test_a_dead_end_is_shown_with_its_reason(cell, tmp_path):
         assert text(driver, 'status') == 'DEAD END'
         # The reason in the planner's words is behind the details (test_dashboard_stuck).
         assert watcher.feasible['stuck']['headline'] in text(driver, 'banner')
-        driver.find_element('css selector', '#stuck-details summary').click()
+        open_stuck_details(driver)
         assert watcher.feasible['dead_end_reason'] in text(driver, 'banner')
 
 

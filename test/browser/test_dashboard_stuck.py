@@ -15,7 +15,8 @@ from typing import Iterator
 
 import pytest
 
-from dashboard_harness import chromium, save_screenshot, wait_page_revision, wait_until
+from dashboard_harness import (chromium, open_stuck_details, save_screenshot,
+                               wait_page_revision, wait_until)
 from ros_harness import answer_of
 
 LEG1 = 'TableAssembly:h1:ConnectLegPlate'
@@ -127,7 +128,7 @@ def test_a_dead_end_shows_no_full_bar_a_headline_and_the_chain_behind_details(ce
         assert 'TableAssembly:h1:ConnectLegPlate' not in driver.find_element(
             BY_ID, 'banner').text
         save_screenshot(driver, 'dashboard_dead_end.png', artefacts)
-        driver.find_element('css selector', '#stuck-details summary').click()
+        open_stuck_details(driver)
         wait_until(lambda: page(driver)['chainShown'], 'the chain, opened')
         text = driver.find_element(BY_ID, 'banner').text
         assert all(line in text for line in feasible['stuck']['chain'])
@@ -141,7 +142,7 @@ def test_a_dead_end_shows_no_full_bar_a_headline_and_the_chain_behind_details(ce
         shown(cell, driver)
         assert page(driver)['viewport'] == PHONE[0]
         assert page(driver)['scrollWidth'] <= PHONE[0]
-        driver.find_element('css selector', '#stuck-details summary').click()
+        open_stuck_details(driver)
         wait_until(lambda: page(driver)['chainShown'], 'the chain, opened')
         assert page(driver)['scrollWidth'] <= PHONE[0]
         save_screenshot(driver, 'dashboard_dead_end_phone.png', artefacts)

@@ -109,8 +109,11 @@ class PlannerProcess:
             '--ros-args', '-r', f'__ns:={namespace}']
         for key, value in parameters.items():
             command += ['-p', f'{key}:={_ros_value(value)}']
-        self._stderr = open(tmp_path / f'{name}{namespace.replace("/", "_")}.stderr', 'w+',
-                            encoding='utf-8')
+        # Append mode: the child's writes go to the end of the file whatever is read of it
+        # meanwhile (a file object shared with the child shares its offset, so reading it
+        # from the start while the child wrote made the child overwrite its own first lines).
+        self._log_path = tmp_path / f'{name}{namespace.replace("/", "_")}.stderr'
+        self._stderr = open(self._log_path, 'a', encoding='utf-8')
         self.process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
                                         stderr=self._stderr, start_new_session=True)
 
@@ -128,9 +131,8 @@ class PlannerProcess:
             time.sleep(0.05)
 
     def log(self) -> str:
-        self._stderr.flush()
-        self._stderr.seek(0)
-        return self._stderr.read()
+        with open(self._log_path, encoding='utf-8', errors='replace') as stream:
+            return stream.read()
 
     def kill(self) -> None:
         """SIGKILL: no clean-up, no last words."""

@@ -37,7 +37,8 @@ class Processes:
         self.started: list[tuple[subprocess.Popen, str]] = []
 
     def start(self, name: str, command: list[str], env: dict[str, str]) -> subprocess.Popen:
-        stderr = open(self.tmp_path / f'{name}.stderr', 'w+', encoding='utf-8')
+        # Append mode, read by name: a file object shared with the child shares its offset.
+        stderr = open(self.tmp_path / f'{name}.stderr', 'a', encoding='utf-8')
         process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
                                    stderr=stderr, start_new_session=True)
         process.stderr_file = stderr
@@ -46,8 +47,8 @@ class Processes:
 
     @staticmethod
     def stderr(process: subprocess.Popen) -> str:
-        process.stderr_file.seek(0)
-        return process.stderr_file.read()
+        with open(process.stderr_file.name, encoding='utf-8', errors='replace') as stream:
+            return stream.read()
 
     def close(self) -> None:
         for process, _ in self.started:
