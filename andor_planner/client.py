@@ -38,7 +38,6 @@ from std_srvs.srv import Trigger
 
 from .core.feasible_delta import apply_delta
 from .core.outcomes import excerpt
-from .core.reports import split_scoped_name
 from .ros.interface import (ASSIGNMENTS, DEFAULT_PLANNER, DELTA_QOS, EVENTS, EVENTS_QOS,
                             FEASIBLE, FEASIBLE_DELTA, GRAPH, LATCHED_QOS, next_action_topic,
                             planner_topic, REPORT_QOS, REPORT_TOPICS)
@@ -105,14 +104,14 @@ def _payload_value(text: str) -> Any:
         return _UNREADABLE
 
 
-def _item_name(value: Any, kind: str = '') -> tuple[Optional[str], Optional[str]]:
-    """The name and graph an answer to one report item carries (an availability names its
-    agent; a name given with its scope, Top:h1:Lower:h2, is answered by its parts)."""
-    item = value if isinstance(value, dict) else {'name': value}
-    name, graph = item.get('name', item.get('agent')), _text(item.get('graph'))
-    if not isinstance(name, str):
-        return None, None
-    return (name, graph) if kind == 'availability' else split_scoped_name(name, graph)
+def _item_name(value: Any) -> Optional[str]:
+    """The name an answer to one report item carries (an availability names its agent)."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, dict):
+        name = value.get('name', value.get('agent'))
+        return name if isinstance(name, str) else None
+    return None
 
 
 @dataclass
@@ -169,13 +168,14 @@ def make_report(kind: str, payload: Any) -> Report:
     else:
         text, value = json.dumps(payload, separators=(',', ':')), payload
     if isinstance(value, list):
-        names = [_item_name(item, kind)[0] for item in value]
+        names = [_item_name(item) for item in value]
         return Report(kind, text, None if None in names or not names else frozenset(names))
-    name, graph = _item_name(value, kind)
+    name = _item_name(value)
     if name is None:
         return Report(kind, text, None)
     scope = value if isinstance(value, dict) else {}
-    return Report(kind, text, frozenset({name}), graph, _text(scope.get('agent')))
+    return Report(kind, text, frozenset({name}), _text(scope.get('graph')),
+                  _text(scope.get('agent')))
 
 
 def _text(value: Any) -> Optional[str]:

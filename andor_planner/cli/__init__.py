@@ -54,8 +54,6 @@ def _argument_type(convert: Callable[[str], Any], what: str, accept: Callable[[A
 _positive = _argument_type(int, 'an integer', lambda v: v >= 1, 'must be at least 1')
 _probability = _argument_type(float, 'a number', lambda v: 0.0 <= v <= 1.0,
                               'must be between 0 and 1')
-_node_name = _argument_type(str, 'a node name', lambda v: bool(v.strip()),
-                            'names no planner; give its node name, e.g. /andor_planner')
 _seconds = _argument_type(float, 'a number of seconds', lambda v: 0 < v < float('inf'),
                           'must be a positive number of seconds')
 
@@ -103,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_show)
 
     def live_options(p: argparse.ArgumentParser) -> None:
-        p.add_argument('--node', metavar='NAME', default=DEFAULT_NODE, type=_node_name,
+        p.add_argument('--node', metavar='NAME', default=DEFAULT_NODE,
                        help=f'the planner node (default {DEFAULT_NODE})')
         p.add_argument('--timeout', metavar='SECONDS', type=_seconds,
                        default=DEFAULT_TIMEOUT, help='give up (exit 3) when the planner has '

@@ -9,7 +9,7 @@ import json
 import sys
 from typing import Iterator, Optional
 
-from ..core.reports import parse_availability, parse_report, printable, split_scoped_name
+from ..core.reports import parse_availability, parse_report
 from ..core.problems import ReportFormatError
 from .exits import EXIT_FAILED, EXIT_OK, Failure, NoPlannerExit, UsageError
 from .state_view import event_text, plan_lines, SHOWN_EVENTS, status_lines, watch_line, watch_panel
@@ -21,51 +21,16 @@ def _planner_client(args, **options) -> Iterator:
     --timeout; its errors become exit codes (3: no planner answered, 2: a name that cannot
     be one)."""
     from ..client import BlockingClient, NoPlannerError, PlannerNameError
-    from ..ros.process import domain_id_problem
-    problem = domain_id_problem()
-    if problem is not None:
-        raise UsageError(problem)
     try:
         client = BlockingClient(args.node, args.timeout, **options)
     except PlannerNameError as err:
         raise UsageError(str(err)) from None
     try:
         yield client
-        _warn_of_twins(client)
     except NoPlannerError as err:
         raise NoPlannerExit(str(err)) from None
     finally:
         client.close()
-
-
-#: What drawing a document of an unexpected shape raises (a field of another type, say).
-_UNREADABLE = (AttributeError, TypeError, ValueError, KeyError, IndexError, OverflowError)
-
-
-def _unexpected(err: Exception) -> Failure:
-    """One line for a document this andor cannot draw (a planner of another version, or
-    someone else publishing on its topics): exit 1, never a traceback."""
-    return Failure('the planner\'s state is not a document this andor can show '
-                   f'({type(err).__name__}: {printable(err)}); is it a planner of this '
-                   'version? (andor status --json prints it as it is)')
-
-
-def _drawn(draw, *args):
-    """`draw(*args)`, a document that cannot be drawn ending the command with one line."""
-    try:
-        return draw(*args)
-    except _UNREADABLE as err:
-        raise _unexpected(err) from None
-
-
-def _warn_of_twins(client) -> None:
-    """Say so when more than one planner of the name publishes its state: each answers
-    every report, and what was printed may be either's."""
-    topic = client.client.topic(_interface().FEASIBLE)
-    count = client.node.count_publishers(topic)
-    if count > 1:
-        print(f'andor: warning: {count} planners publish {topic}; each takes every report '
-              'and the answer shown may be either\'s: stop all but one', file=sys.stderr)
 
 
 def _interface():
@@ -78,21 +43,18 @@ def _print_event(event: dict, as_json: bool) -> int:
     if as_json:
         print(json.dumps(event, indent=1))
     elif event.get('accepted'):
-        print(_drawn(event_text, event))
+        print(event_text(event))
     else:
-        print(f'andor: {_drawn(event_text, event)}', file=sys.stderr)
+        print(f'andor: {event_text(event)}', file=sys.stderr)
     return EXIT_OK if event.get('accepted') else EXIT_FAILED
 
 
 def _report_payload(args, extra: Optional[dict] = None) -> dict:
     """The JSON object a report carries, checked here as the planner would read it, so a
     name it could never accept is a usage error before anything is sent."""
-    # A name as the planner prints it (TableAssembly:h1:ConnectLegPlate:h2) is sent as its
-    # name and scope: the planner's answer names them so, and is matched on them.
-    name, graph = split_scoped_name(args.name, args.graph)
-    payload = {'name': name}
-    if graph is not None:
-        payload['graph'] = graph
+    payload = {'name': args.name}
+    if args.graph is not None:
+        payload['graph'] = args.graph
     if args.agent is not None:
         payload['agent'] = args.agent
     try:
@@ -109,7 +71,7 @@ def cmd_status(args) -> int:
     if args.json:
         print(json.dumps(feasible, indent=1))
     else:
-        print('\n'.join(_drawn(status_lines, feasible, assignments)))
+        print('\n'.join(status_lines(feasible, assignments)))
     return EXIT_OK
 
 
@@ -181,7 +143,7 @@ def live_plan(args) -> int:
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
-        print('\n'.join(_drawn(plan_lines, doc)))
+        print('\n'.join(plan_lines(doc)))
     return EXIT_FAILED if doc.get('dead_end') else EXIT_OK
 
 
@@ -206,13 +168,13 @@ class _Watch:
         self.states_shown += 1
         self.changed = True
         if self.lines:
-            print(_drawn(watch_line, feasible, assignments), flush=True)
+            print(watch_line(feasible, assignments), flush=True)
 
     def on_event(self, event: dict) -> None:
         self.events.append(event)
         self.changed = True
         if self.lines:
-            print(f'event {_drawn(event_text, event)}', flush=True)
+            print(f'event {event_text(event)}', flush=True)
 
     def planner_present(self, present: bool) -> None:
         if present or self.gone or self.feasible is None:
@@ -223,9 +185,6 @@ class _Watch:
             print(f'{self.planner} is gone; waiting for it to come back', flush=True)
 
     def panel(self):
-        return _drawn(self._panel)
-
-    def _panel(self):
         if self.gone:
             from rich.console import Group
             from rich.text import Text

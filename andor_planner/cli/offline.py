@@ -17,7 +17,6 @@ from ..core.journal import GraphRef, read_journal, replay
 from ..core.planner import Planner
 from ..core.policy import POLICIES
 from ..core.problems import JournalError
-from ..core.reports import printable
 from ..core.session import Session
 from .exits import EXIT_FAILED, EXIT_OK, Failure, UsageError
 from .state_view import plan_lines
@@ -243,38 +242,23 @@ def cmd_replay(args) -> int:
         agents = _agents(args)
     else:
         agents = contents.header.agents
-    # As a node resuming this journal: the run counts on from the segment's revision, with
-    # the agents away that were away (the calls of Session's resume).
     planner = Planner(graph, agents, auto_solve_parents=options.auto_solve_parents,
                       lower_leaves=options.lower_leaves,
-                      failures_to_block=options.failures_to_block,
-                      first_revision=contents.run_first_revision,
-                      unavailable=contents.run_unavailable)
+                      failures_to_block=options.failures_to_block)
     applied = replay(planner, contents.run_entries, lambda m: print(m, file=sys.stderr))
     doc = plan_document(planner)
     doc['journal_entries'] = applied
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
-        head = f'{args.journal}: {applied} entries replayed on {graph_file}'
-        print('\n'.join(_replay_lines(head, doc, planner)))
+        print(f'{args.journal}: {applied} entries replayed on {graph_file}')
+        print(f'solved: {doc["solved"]}, dead end: {doc["dead_end"]}, remaining cost: '
+              f'{_fmt(planner.remaining_cost)}, progress {doc["progress"]["done"]}/'
+              f'{doc["progress"]["done"] + doc["progress"]["remaining"]}')
+        for item in doc['feasible']:
+            print(f'  feasible {item["kind"]:<8} {item["graph"]} {item["name"]} cost '
+                  f'{_fmt(item["cost"])}')
     return EXIT_OK
-
-
-def _replay_lines(head: str, doc: dict, planner: Planner) -> list[str]:
-    """What `andor replay` prints: the revision, who is away, the status, what is feasible."""
-    lines = [f'{head}, revision {doc["revision"]}']
-    away = [f'{agent} ({state["reason"]})' if state['reason'] else agent
-            for agent, state in doc['agents'].items() if not state['available']]
-    if away:
-        lines.append(printable('unavailable: ' + ', '.join(away)))
-    progress = doc['progress']
-    lines.append(f'solved: {doc["solved"]}, dead end: {doc["dead_end"]}, remaining cost: '
-                 f'{_fmt(planner.remaining_cost)}, progress {progress["done"]}/'
-                 f'{progress["done"] + progress["remaining"]}')
-    lines += [f'  feasible {item["kind"]:<8} {item["graph"]} {item["name"]} cost '
-              f'{_fmt(item["cost"])}' for item in doc['feasible']]
-    return lines
 
 
 def cmd_dot(args) -> int:

@@ -3,18 +3,12 @@
 Works on the documents only (``~/feasible``, ``~/assignments``, ``~/events``, the plan), as a
 client receives them, so it serves the live verbs and the offline `andor plan` alike and
 needs no ROS. The live panel of `andor watch` is drawn with rich.
-
-Everything in a document came over the wire, from whoever published it: every text drawn
-from one goes through `printable` (a control character never reaches the terminal, see
-core/reports.py), and rich is handed Text objects, never markup (``[/bogus]`` in a name is
-drawn as it is, not parsed).
 """
 from __future__ import annotations
 
 from typing import Iterable, Optional
 
 from ..core.costs import format_cost
-from ..core.reports import printable
 
 #: Rows of the feasible set and of the event log shown before "... and N more".
 SHOWN_FEASIBLE = 12
@@ -40,36 +34,17 @@ def progress_of(doc: dict) -> tuple[int, int]:
     return done, done + int(progress.get('remaining', 0))
 
 
-def stuck_of(doc: dict) -> Optional[dict]:
-    """The document's `stuck` object (a dead end, or waiting for an agent who is away), or
-    None; a planner older than the field gives one made of its dead-end reason."""
-    if not doc.get('dead_end'):
-        return None
-    stuck = doc.get('stuck')
-    if isinstance(stuck, dict):
-        return stuck
-    return {'kind': 'dead_end', 'headline': doc.get('dead_end_reason'), 'remedies': []}
-
-
 def run_state(doc: dict) -> str:
-    """``solved``, ``dead end: <headline>``, ``waiting for the human: away, ...`` or
-    ``in progress``."""
+    """``solved``, ``dead end: <reason>`` or ``in progress``."""
     if doc.get('solved'):
         return 'solved'
-    stuck = stuck_of(doc)
-    if stuck is not None:
-        if stuck.get('kind') == 'waiting_for_agent' and stuck.get('waiting'):
-            return str(stuck['waiting'])
-        return f'dead end: {stuck.get("headline")}'
+    if doc.get('dead_end'):
+        return f'dead end: {doc.get("dead_end_reason")}'
     return 'in progress'
 
 
-def progress_bar(done: int, total: int, width: int = _BAR_WIDTH,
-                 stuck: bool = False) -> str:
-    """``[#########.....]``: a bar in plain characters, for logs and pipes; a stuck run
-    claims no completion: ``[//////////////]``."""
-    if stuck:
-        return '[' + '/' * width + ']'
+def progress_bar(done: int, total: int, width: int = _BAR_WIDTH) -> str:
+    """``[#########.....]``: a bar in plain characters, for logs and pipes."""
     filled = round(width * done / total) if total else width
     return '[' + '#' * filled + '.' * (width - filled) + ']'
 
@@ -89,25 +64,13 @@ def action_text(action: Optional[dict]) -> str:
 
 
 def status_lines(feasible: dict, assignments: Optional[dict]) -> list[str]:
-    """The planner's state for `andor status` (printable: see the module's docstring)."""
-    return [printable(line) for line in _status_lines(feasible, assignments)]
-
-
-def _status_lines(feasible: dict, assignments: Optional[dict]) -> list[str]:
+    """The planner's state for `andor status`."""
     done, total = progress_of(feasible)
-    stuck = stuck_of(feasible)
-    if stuck is not None:
-        progress = f'progress: {progress_bar(done, total, stuck=True)} {done} steps done, stuck'
-    else:
-        percent = f' ({100 * done // total}%)' if total else ''
-        progress = (f'progress: {progress_bar(done, total)} {done}/{total} steps{percent}, '
-                    f'remaining cost {cost_text(feasible.get("remaining_cost"))}')
+    percent = f' ({100 * done // total}%)' if total else ''
     lines = [f'{feasible.get("graph")} (revision {feasible.get("revision")}): '
-             f'{run_state(feasible)}', progress]
-    if stuck is not None:
-        remedies = [r.get('text') for r in stuck.get('remedies') or [] if r.get('text')]
-        if remedies:
-            lines += ['what can be done:'] + [f'  {text}' for text in remedies]
+             f'{run_state(feasible)}',
+             f'progress: {progress_bar(done, total)} {done}/{total} steps{percent}, '
+             f'remaining cost {cost_text(feasible.get("remaining_cost"))}']
     actions = next_actions(assignments)
     if actions:
         width = max(len(agent) for agent, _ in actions)
@@ -124,11 +87,7 @@ def _status_lines(feasible: dict, assignments: Optional[dict]) -> list[str]:
 
 
 def plan_lines(doc: dict) -> list[str]:
-    """A plan document as `andor plan` prints it (dead end: its reason), printable."""
-    return [printable(line) for line in _plan_lines(doc)]
-
-
-def _plan_lines(doc: dict) -> list[str]:
+    """A plan document as `andor plan` prints it (dead end: its reason)."""
     if doc.get('dead_end'):
         return [f'dead end: {doc.get("dead_end_reason")}']
     steps = doc.get('steps') or []
@@ -163,7 +122,7 @@ def event_text(event: dict) -> str:
     effects = event.get('effects') or []
     if effects:
         tail += ' [' + '; '.join(effects) + ']'
-    return printable(f'rev {event.get("revision")} {verdict} {what}{where}{by}{tail}')
+    return f'rev {event.get("revision")} {verdict} {what}{where}{by}{tail}'
 
 
 def watch_line(feasible: dict, assignments: Optional[dict]) -> str:
@@ -171,12 +130,9 @@ def watch_line(feasible: dict, assignments: Optional[dict]) -> str:
     done, total = progress_of(feasible)
     agents = ', '.join(f'{agent}: {action_text(action)}'
                        for agent, action in next_actions(assignments))
-    stuck = stuck_of(feasible) is not None
-    steps = f'{done} done' if stuck else f'{done}/{total}'
-    return printable(f'rev {feasible.get("revision")} {progress_bar(done, total, stuck=stuck)} '
-                     f'{steps} {run_state(feasible)}, remaining cost '
-                     f'{cost_text(feasible.get("remaining_cost"))}'
-                     + (f'; {agents}' if agents else ''))
+    return (f'rev {feasible.get("revision")} {progress_bar(done, total)} {done}/{total} '
+            f'{run_state(feasible)}, remaining cost '
+            f'{cost_text(feasible.get("remaining_cost"))}' + (f'; {agents}' if agents else ''))
 
 
 def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[dict],
@@ -191,27 +147,18 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
     from rich.table import Table
     from rich.text import Text
 
-    def text(value, style: str = '') -> Text:
-        return Text(printable(value), style=style)
-
     if feasible is None:
-        return Panel(text(f'waiting for {planner} ...'), title='andor watch')
+        return Panel(Text(f'waiting for {planner} ...'), title='andor watch')
     done, total = progress_of(feasible)
     state = run_state(feasible)
     style = 'bold green' if feasible.get('solved') else (
         'bold red' if feasible.get('dead_end') else 'bold')
-    if (stuck_of(feasible) or {}).get('kind') == 'waiting_for_agent':
-        style = 'bold yellow'
     head = Table.grid(padding=(0, 1))
-    stuck = stuck_of(feasible) is not None
-    # A stuck run claims no completion: an empty bar, in the state's colour.
-    completed = 0 if stuck else (done if total else 1)
-    head.add_row(ProgressBar(total=max(total, 1), completed=completed,
-                             width=40, complete_style='green', finished_style='bold green',
-                             style='red' if stuck else 'bar.back'),
-                 text(f'{done} steps done' if stuck else f'{done}/{total} steps'),
-                 text(f'remaining cost {cost_text(feasible.get("remaining_cost"))}'),
-                 text(state, style))
+    head.add_row(ProgressBar(total=max(total, 1), completed=done if total else 1, width=40,
+                             complete_style='green', finished_style='bold green'),
+                 Text(f'{done}/{total} steps'),
+                 Text(f'remaining cost {cost_text(feasible.get("remaining_cost"))}'),
+                 Text(state, style=style))
 
     agents = Table(title='next action', title_justify='left', expand=True)
     agents.add_column('agent', style='bold')
@@ -219,10 +166,10 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
     agents.add_column('cost', justify='right')
     for agent, action in next_actions(assignments):
         if action is None:
-            agents.add_row(text(agent), text('-', 'dim'), '')
+            agents.add_row(agent, Text('-', style='dim'), '')
         else:
-            agents.add_row(text(agent), text(f'{action.get("graph")}:{action.get("name")}'),
-                           text(cost_text(action.get('cost'))))
+            agents.add_row(agent, f'{action.get("graph")}:{action.get("name")}',
+                           cost_text(action.get('cost')))
 
     offered = Table(title='feasible now', title_justify='left', expand=True)
     for column in ('kind', 'item', 'agent'):
@@ -230,9 +177,8 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
     offered.add_column('cost', justify='right')
     items = feasible.get('feasible') or []
     for item in items[:SHOWN_FEASIBLE]:
-        offered.add_row(text(item.get('kind', '')), text(f'{item.get("graph")}:'
-                                                         f'{item.get("name")}'),
-                        text(item.get('agent') or ''), text(cost_text(item.get('cost'))))
+        offered.add_row(item.get('kind', ''), f'{item.get("graph")}:{item.get("name")}',
+                        item.get('agent') or '', cost_text(item.get('cost')))
     if len(items) > SHOWN_FEASIBLE:
         offered.add_row('', Text(f'... and {len(items) - SHOWN_FEASIBLE} more', style='dim'),
                         '', '')
@@ -241,9 +187,10 @@ def watch_panel(planner: str, feasible: Optional[dict], assignments: Optional[di
     log.add_column('event')
     shown = list(events)[-SHOWN_EVENTS:]
     for event in shown:
-        log.add_row(text(event_text(event), 'green' if event.get('accepted') else 'red'))
+        log.add_row(Text(event_text(event),
+                         style='green' if event.get('accepted') else 'red'))
     if not shown:
         log.add_row(Text('none since the watch started', style='dim'))
     return Panel(Group(head, agents, offered, log),
-                 title=text(f'{feasible.get("graph")} at {planner}, revision '
-                            f'{feasible.get("revision")}'))
+                 title=f'{feasible.get("graph")} at {planner}, revision '
+                       f'{feasible.get("revision")}')

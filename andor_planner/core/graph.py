@@ -21,7 +21,7 @@ from .graph_file import ARC_COST, ARC_LOWER, Cost, GraphDescription, read_graph_
 from .hierarchy import (GraphInstance, HyperArc, IdsByName, new_arc, new_instance, new_node,
                         Node, ScopedIds, TaskGraph)
 from .items import INF
-from .problems import ERROR, GraphLoadError, Problem, WARNING, word as file_word
+from .problems import ERROR, GraphLoadError, Problem, quoted, WARNING
 from .reports import MAX_SCOPE_LENGTH
 
 #: Loading refuses hierarchies above these sizes (include chains can multiply instances).
@@ -179,12 +179,12 @@ class _Loader:
             return found
         allowed = [p for p in tried if self.within_bounds(p)]
         tok = desc.arc_token(arc, ARC_LOWER)
-        name = file_word(lower)
+        name = quoted(lower)
         arc_name = desc.arc_names[arc]
         if not allowed:
             self.problems.append(Problem(
                 ERROR, self.display(path), tok.line, tok.column,
-                f'lower-level graph {name} of hyper-arc {file_word(arc_name)} is outside the '
+                f'lower-level graph {name} of hyper-arc {quoted(arc_name)} is outside the '
                 f'top graph\'s folder {self.display(self.top_dir)}; lower graphs are read '
                 'only from that folder and its subfolders, so it was not read. Move it '
                 'there, or allow lower graphs outside (andor --allow-lower-outside; the '
@@ -193,8 +193,8 @@ class _Loader:
         outside = len(allowed) < len(tried)
         self.problems.append(Problem(
             ERROR, self.display(path), tok.line, tok.column,
-            f'lower-level graph {name} of hyper-arc {file_word(arc_name)} not found; tried '
-            + ', '.join(file_word(self.display(p), False) for p in allowed)
+            f'lower-level graph {name} of hyper-arc {quoted(arc_name)} not found; tried '
+            + ', '.join(self.display(p) for p in allowed)
             + (' (not outside the top graph\'s folder)' if outside else '')
             + '. Put the file there or write "-" if the arc is not refined'))
         return None
@@ -257,9 +257,8 @@ class _Loader:
                     tok = desc.arc_token(arc, ARC_LOWER)
                     self.problems.append(Problem(
                         ERROR, self.display(path), tok.line, tok.column,
-                        f'lower-level graph {file_word(desc.arc_lowers[arc], limit=10**6)} '
-                        f'includes itself: {file_word(chain, False)}; a graph cannot be '
-                        'refined by itself'))
+                        f'lower-level graph {desc.arc_lowers[arc]!r} includes itself: '
+                        f'{chain}; a graph cannot be refined by itself'))
                 continue
             frame[4], frame[5] = lower, arc_name
             enter(lower)
@@ -312,7 +311,7 @@ class _Loader:
                 tok = desc.arc_token(arc, ARC_LOWER)
                 self.problems.append(Problem(
                     ERROR, self.display(path), tok.line, tok.column,
-                    f'the graph instance that hyper-arc {file_word(arc_name)} refines, {depth} '
+                    f'the graph instance that hyper-arc {quoted(arc_name)} refines, {depth} '
                     f'level(s) below the top, has a scope of {length} characters (the graph '
                     'and arc names from the top down, joined by ":"); a report names a scope '
                     f'in at most {MAX_SCOPE_LENGTH}, so its items could never be reported. '

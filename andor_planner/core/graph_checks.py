@@ -7,7 +7,7 @@ from typing import Callable
 
 from .graph_description import (ARC_PARENT, ArcDecl, FIRST_NODE_WORD, GraphDescription,
                                 HEADER_NAME, HEADER_ROOT, IndexedGraph)
-from .problems import ERROR, Problem, WARNING, word as file_word
+from .problems import ERROR, Problem, quoted, WARNING
 from .reports import describe_character, MAX_NAME_LENGTH, unprintable_at
 
 #: The needed-twice warning is checked in files up to this many nodes (memory is quadratic).
@@ -33,9 +33,8 @@ def check_description(desc: GraphDescription, problems: list[Problem]) -> None:
     node_places = list(range(len(desc.node_names)))
     node_index = _index_by_name(desc, desc.node_names, node_places, _node_word, 'node', error)
     if desc.root not in node_index:
-        error(HEADER_ROOT, f'the root {file_word(desc.root)} named in the header is not declared '
-                           'as a node; add "' + file_word(desc.root + ' 0', False)
-                           + '" to the node list')
+        error(HEADER_ROOT, f'the root {quoted(desc.root)} named in the header is not declared '
+                           'as a node; add "' + desc.root + ' 0" to the node list')
     arc_places = list(range(len(desc.arc_names)))
     arc_index = _index_by_name(desc, desc.arc_names, arc_places, desc.arc_word, 'hyper-arc',
                                error)
@@ -69,7 +68,7 @@ def _check_names(desc: GraphDescription, error) -> None:
         (desc.arc_word(i), name, 'hyper-arc') for i, name in enumerate(desc.arc_names)]
     for word, text, what in named:
         if ':' in text:
-            error(word, f'{what} name {file_word(text)} contains ":", which separates '
+            error(word, f'{what} name {quoted(text)} contains ":", which separates '
                         'graph scopes; use another character such as "_"')
         _check_reportable(word, text, what, error)
 
@@ -78,13 +77,13 @@ def _check_reportable(word: int, text: str, what: str, error) -> None:
     """A name no report could carry is an error here, not a run that cannot go on: the
     rule is the report path's (reports.py), the place the character's own."""
     if len(text) > MAX_NAME_LENGTH:
-        error(word, f'{what} name {file_word(text)} is {len(text)} characters '
+        error(word, f'{what} name {quoted(text)} is {len(text)} characters '
                     f'long; a report names an item in at most {MAX_NAME_LENGTH}, so it '
                     'could never be reported: shorten it')
         return
     at = unprintable_at(text)
     if at is not None:
-        error(word, f'{what} name {file_word(text)} contains '
+        error(word, f'{what} name {quoted(text)} contains '
                     f'{describe_character(text[at])}, which a report cannot carry (names '
                     'are printable, without spaces or control characters): delete the '
                     f'character or rename the {what}', shift=at)
@@ -100,7 +99,7 @@ def _index_by_name(desc: GraphDescription, names: list[str], places: list[int],
     first = {}
     for place, name in zip(places, names):
         if name in first:
-            error(word_of(place), f'{what} {file_word(name)} is declared twice (first at line '
+            error(word_of(place), f'{what} {quoted(name)} is declared twice (first at line '
                                   f'{desc.token(word_of(first[name])).line}); rename one of '
                                   'them')
         else:
@@ -119,20 +118,19 @@ def _check_arc_ends(desc: GraphDescription, known: dict[str, int], error) -> Non
     for i, (name, parent, kids) in enumerate(zip(desc.arc_names, parents, children)):
         if parent not in known:
             error(desc.arc_word(i, ARC_PARENT),
-                  f'hyper-arc {file_word(name)} has parent {file_word(parent)}, '
+                  f'hyper-arc {quoted(name)} has parent {quoted(parent)}, '
                   'which is not a declared node' + _hint(parent, known))
         seen: set[str] = set()
         for k, child in enumerate(kids):
             word = desc.child_word(i, k)
             if child not in known:
-                error(word, f'hyper-arc {file_word(name)} has child {file_word(child)}, '
+                error(word, f'hyper-arc {quoted(name)} has child {quoted(child)}, '
                             'which is not a declared node' + _hint(child, known))
             elif child in seen:
-                error(word, f'hyper-arc {file_word(name)} lists child {file_word(child)} twice')
+                error(word, f'hyper-arc {quoted(name)} lists child {quoted(child)} twice')
             elif child == parent:
-                cycle = file_word(f'{child} -> {name} -> {child}', False)
-                error(word, f'hyper-arc {file_word(name)} has {file_word(child)} as both '
-                            f'parent and child (cycle: {cycle})')
+                error(word, f'hyper-arc {quoted(name)} has {quoted(child)} as both '
+                            f'parent and child (cycle: {child} -> {name} -> {child})')
             seen.add(child)
 
 
@@ -175,7 +173,7 @@ def producers_by_parent(desc: GraphDescription) -> dict[str, list[ArcDecl]]:
 def _hint(name: str, known: dict) -> str:
     import difflib
     close = difflib.get_close_matches(name, list(known), n=1)
-    return f'; did you mean {file_word(close[0])}?' if close else '; declare it in the node list'
+    return f'; did you mean {quoted(close[0])}?' if close else '; declare it in the node list'
 
 
 def _check_cycles(desc: GraphDescription, error) -> None:
@@ -242,8 +240,8 @@ def _check_unreachable(desc: GraphDescription, indexed: IndexedGraph, warning) -
         return
     for node, name in enumerate(desc.node_names):
         if not reached[node]:
-            warning(_node_word(node), f'node {file_word(name)} is not reachable from the root '
-                                      f'{file_word(desc.root)} by any hyper-arc; no solution '
+            warning(_node_word(node), f'node {quoted(name)} is not reachable from the root '
+                                      f'{quoted(desc.root)} by any hyper-arc; no solution '
                                       'uses it')
 
 
@@ -285,10 +283,10 @@ def _check_shared_children(desc: GraphDescription, indexed: IndexedGraph, warnin
                     continue
                 warned.add(top)
                 warning(desc.arc_word(arc),
-                        f'node {file_word(names[top])} can be needed twice in one solution: '
-                        f'both children {file_word(names[kids[i]])} and '
-                        f'{file_word(names[kids[j]])} of hyper-arc '
-                        f'{file_word(desc.arc_names[arc])} can '
+                        f'node {quoted(names[top])} can be needed twice in one solution: '
+                        f'both children {quoted(names[kids[i]])} and '
+                        f'{quoted(names[kids[j]])} of hyper-arc '
+                        f'{quoted(desc.arc_names[arc])} can '
                         f'require it, but a node is consumed by the first arc '
                         'that uses it, so the other can never run')
 

@@ -13,7 +13,7 @@ from typing import Callable, Iterator, Optional, TypeVar
 
 from .graph_description import (ARC_COST, ArcDecl, COMMENT, Cost, GraphDescription, NodeDecl,
                                 Token, WordPlaces)
-from .problems import ERROR, Problem, WARNING, word as file_word
+from .problems import ERROR, Problem, quoted, WARNING
 
 _INT = re.compile(r'[0-9]+\Z')
 _DECIMAL = re.compile(r'([0-9]+\.[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\Z|[0-9]+[eE][+-]?[0-9]+\Z')
@@ -91,9 +91,8 @@ def _count_expected(text: str) -> str:
 
 
 def _shown(text: str) -> str:
-    """A token for a message: quoted, cut short when it is very long, a word of the file
-    (`problems.word`)."""
-    return file_word(text)
+    """A token for a message: quoted, and cut short when it is very long."""
+    return repr(text if len(text) <= 40 else text[:37] + '...')
 
 
 def tokenize(text: str) -> tuple[list[Token], dict[int, list[int]]]:
@@ -267,7 +266,7 @@ class _Parser:
         head = self.tokens[start]
         # The first word only, cut short: a whole line could be anything.
         self.error(head, f'expected a hyper-arc header "ARC_NAME NUM_CHILDREN PARENT COST '
-                         f'LOWER" here, found a line starting with {file_word(head.text)}: '
+                         f'LOWER" here, found a line starting with {quoted(head.text)}: '
                          f'{why}')
         width = len(rest) if rest else 0
         index = start + 1
@@ -327,19 +326,19 @@ class _Parser:
                 break
             name = self.take()
             if self.at_end():
-                self.error(name, f'node {file_word(name.text)} has no cost; a node line is '
+                self.error(name, f'node {quoted(name.text)} has no cost; a node line is '
                                  '"NODE_NAME COST"')
                 return nodes
             cost_tok = self.take()
             nodes.append(NodeDecl(name.text, self.cost_of(cost_tok,
-                                                          f'node {file_word(name.text)}')))
+                                                          f'node {quoted(name.text)}')))
         if declared is None:
             return nodes
         if len(nodes) < declared:
             where = (f'before the first hyper-arc at line {self.tokens[self.pos].line}'
                      if not self.at_end() else 'before the end of the file')
-            self.error(count_tok, f'the header declares {file_word(declared, False)} nodes '
-                                  f'but only {len(nodes)} are listed {where}; set the count to '
+            self.error(count_tok, f'the header declares {declared} nodes but only '
+                                  f'{len(nodes)} are listed {where}; set the count to '
                                   f'{len(nodes)} or add the missing nodes')
             return nodes
         extra = 0
@@ -347,12 +346,12 @@ class _Parser:
                 self.looks_like_arc_header(self.pos)):
             name, cost_tok = self.take(), self.take()
             nodes.append(NodeDecl(name.text, self.cost_of(cost_tok,
-                                                          f'node {file_word(name.text)}')))
+                                                          f'node {quoted(name.text)}')))
             extra += 1
         if extra:
-            listed = file_word(declared + extra, False)
-            self.error(count_tok, f'the header declares {file_word(declared, False)} nodes but '
-                                  f'{listed} are listed; set the count to {listed}')
+            self.error(count_tok, f'the header declares {declared} nodes but '
+                                  f'{declared + extra} are listed; set the count to '
+                                  f'{declared + extra}')
         return nodes
 
     def parse_arcs(self, nodes: list[NodeDecl]
@@ -370,7 +369,7 @@ class _Parser:
             if header is None:
                 continue
             name, count_tok, parent, cost_tok, lower_tok = header
-            what = f'hyper-arc {file_word(name.text)}'
+            what = f'hyper-arc {quoted(name.text)}'
             cost = self.cost_of(cost_tok, what)
             declared = parse_count(count_tok.text)
             if declared is None:
@@ -416,7 +415,7 @@ class _Parser:
         if len(self.tokens) - start < fields:
             head = self.tokens[start]
             self.error(head, f'the file ends inside a hyper-arc header starting with '
-                             f'{file_word(head.text)}; an arc header is "ARC_NAME NUM_CHILDREN '
+                             f'{quoted(head.text)}; an arc header is "ARC_NAME NUM_CHILDREN '
                              'PARENT COST LOWER" followed by the child names')
             self.pos = len(self.tokens)
             return None
@@ -435,16 +434,16 @@ class _Parser:
             if self.at_end():
                 if declared is not None:
                     self.error(name, f'the file ends inside {what}: it declares '
-                                     f'{file_word(declared, False)} children but only '
-                                     f'{len(children)} follow; complete the arc or remove it')
+                                     f'{declared} children but only {len(children)} '
+                                     'follow; complete the arc or remove it')
                 return children
             if self.looks_like_arc_header(self.pos) or (
                     declared is None and self.tokens[self.pos].text not in node_names):
                 if declared is not None:
-                    self.error(count_tok, f'{what} declares {file_word(declared, False)} '
-                                          f'children but {len(children)} are listed before the '
-                                          f'next arc at line {self.tokens[self.pos].line}; set '
-                                          f'the count to {len(children)} or add the children')
+                    self.error(count_tok, f'{what} declares {declared} children but '
+                                          f'{len(children)} are listed before the next arc '
+                                          f'at line {self.tokens[self.pos].line}; set the '
+                                          f'count to {len(children)} or add the children')
                 return children
             children.append(self.take())
         if declared is not None:
@@ -464,9 +463,9 @@ class _Parser:
             children.append(self.take())
             extra += 1
         if extra:
-            listed = file_word(declared + extra, False)
-            self.error(count_tok, f'{what} declares {file_word(declared, False)} children but '
-                                  f'{listed} are listed; set the count to {listed}')
+            self.error(count_tok, f'{what} declares {declared} children but '
+                                  f'{declared + extra} are listed; set the count '
+                                  f'to {declared + extra}')
 
     def report_legacy_headers(self, legacy_lines: list[int], arcs: list[ArcDecl],
                               first_words: list[int]) -> None:
@@ -477,9 +476,8 @@ class _Parser:
                    f'{len(legacy_lines)} hyper-arc header(s) have 4 fields (the legacy '
                    'format without the LOWER column) at line(s) '
                    f'{shown}{more}; add " -" after the cost on each, e.g. '
-                   '"' + file_word(f'{arcs[0].name} {len(arcs[0].children)} {arcs[0].parent} '
-                                   f'{self.tokens[first_words[0] + ARC_COST].text} -', False)
-                   + '"')
+                   f'"{arcs[0].name} {len(arcs[0].children)} {arcs[0].parent} '
+                   f'{self.tokens[first_words[0] + ARC_COST].text} -"')
 
 
 #: The second word of a graph file is its number of nodes. A file whose second word does

@@ -2,10 +2,7 @@
 "did you mean" suggestions and the candidates when a name is ambiguous.
 
 A report may give a scope (``graph``); without one, a name offered in exactly one instance
-means that one, then a name of the top graph, then a name that exists only once. A name may
-also carry its scope itself, as the planner prints it (``TableAssembly:h1:ConnectLegPlate:h2``
-in ``next_action`` and `andor status`): graph names never hold a ':', so everything before
-the last one is the scope.
+means that one, then a name of the top graph, then a name that exists only once.
 """
 from __future__ import annotations
 
@@ -16,7 +13,6 @@ from typing import Callable, Union
 from .graph import TaskGraph
 from .items import NODE
 from .outcomes import Rejection, RejectionCode as Code
-from .reports import split_scoped_name
 
 #: "Did you mean" compares with this many names on each side of the unknown one in sorted
 #: order (typos late in a name keep its prefix), so even a flood of unknown names on a big
@@ -37,9 +33,6 @@ def suggest(name: str, known: Union[list[str], tuple[str, ...]]) -> str:
         # Also names of the same length near the start: a typo in the first letters.
         near += [k for k in known[:SUGGESTION_WINDOW * 4] if len(k) == len(name)]
     close = difflib.get_close_matches(name, dict.fromkeys(near), n=3)
-    if not close:
-        # A name cut short (``Tabl``) is not close by ratio; the names it begins are near.
-        close = [k for k in known[at:at + 3] if k.startswith(name)]
     return ('; did you mean ' + ' or '.join(repr(c) for c in close) + '?') if close else ''
 
 
@@ -55,7 +48,6 @@ class NameResolver:
                 offered: Callable[[int], bool]) -> Union[int, Rejection]:
         """The id of the item a report means, or why it cannot be found. `offered` tells
         whether an item of this kind is offered now (it settles unscoped names)."""
-        name, scope = split_scoped_name(name, scope)
         if scope is not None:
             return self._in_scope(kind, name, scope)
         g = self.graph
@@ -87,16 +79,8 @@ class NameResolver:
         if scope not in g.instance_by_scope:
             return Rejection(Code.UNKNOWN_SCOPE, f'unknown graph scope {scope!r}'
                              + suggest(scope, scopes))
-        hint = suggest(name, self._sorted_names(kind))
-        if not hint:
-            # Short names (h2, h9) are never close by ratio; a small graph's own are few.
-            instance = g.instances[g.instance_by_scope[scope]]
-            ids = instance.nodes if kind == NODE else instance.arcs
-            items = g.nodes if kind == NODE else g.arcs
-            if 0 < len(ids) <= CANDIDATES_LISTED:
-                hint = f'; its {_what(kind)}s are ' + ', '.join(items[i].name for i in ids)
         return Rejection(Code.UNKNOWN_NAME, f'unknown {_what(kind)} {name!r} in graph '
-                         f'{scope}{hint}')
+                         f'{scope}' + suggest(name, self._sorted_names(kind)))
 
     def _unknown(self, kind: str, name: str) -> Rejection:
         g = self.graph

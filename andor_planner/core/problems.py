@@ -9,68 +9,32 @@ and prints the message; anything else is a bug, with its traceback.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-import re
+from dataclasses import dataclass
 from typing import Iterable
 
 ERROR = 'error'
 WARNING = 'warning'
 
 
-#: Private-use characters around a word of a graph file in a problem's message (`word`):
-#: never in a message otherwise (the loader refuses them in names: they are unprintable).
-_WORD_START, _WORD_END = '\ue000', '\ue001'
-_WORD = re.compile(f'{_WORD_START}[^{_WORD_END}]*{_WORD_END}')
-#: What stands for a word of the file where a message must not quote it.
-HIDDEN_WORD = '\u2026'
-
-
-def word(text: object, quote: bool = True, limit: int = 40) -> str:
-    """A word of a graph file (a name, a cost, a count, a lower file's name) for a
-    problem's message: quoted and cut short (`quoted`), or as it is (`quote` False), and
-    marked, so that `Problem.without_words` can leave it out."""
-    shown = quoted(str(text), limit) if quote else str(text)
-    return f'{_WORD_START}{shown}{_WORD_END}'
-
-
 @dataclass(frozen=True, slots=True)
 class Problem:
-    """One defect of a graph file, located at file:line:column (1-based; 0 = whole file).
-
-    `message` quotes the words of the file it is about (made with `word`), for the one who
-    runs `andor validate` on their own files; `without_words()` is the same problem with
-    each of them replaced by "…": what the planner node says (parameter replies,
-    ``graph_refused``, its log), so that no word of a file that did not load reaches
-    anyone who could only name the file."""
+    """One defect of a graph file, located at file:line:column (1-based; 0 = whole file)."""
 
     severity: str
     file: str
     line: int
     column: int
     message: str
-    hidden: str = field(default='', compare=False, repr=False)
-
-    def __post_init__(self) -> None:
-        if _WORD_START in self.message:
-            object.__setattr__(self, 'hidden', _WORD.sub(HIDDEN_WORD, self.message))
-            object.__setattr__(self, 'message', self.message.replace(_WORD_START, '')
-                               .replace(_WORD_END, ''))
-        elif not self.hidden:
-            object.__setattr__(self, 'hidden', self.message)
 
     @property
     def is_error(self) -> bool:
         return self.severity == ERROR
 
-    def _where(self) -> str:
-        return self.file + (f':{self.line}:{self.column}' if self.line else '')
-
     def __str__(self) -> str:
-        return f'{self._where()}: {self.severity}: {self.message}'
-
-    def without_words(self) -> str:
-        """``file:line:column: error: message`` quoting no word of the file."""
-        return f'{self._where()}: {self.severity}: {self.hidden}'
+        where = self.file
+        if self.line:
+            where += f':{self.line}:{self.column}'
+        return f'{where}: {self.severity}: {self.message}'
 
     def as_dict(self) -> dict:
         return {

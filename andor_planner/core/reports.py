@@ -2,10 +2,8 @@
 
 A payload is a bare name (``h2``), a JSON string (``"h2"``), a JSON object
 (``{"name": "h2", "graph": "TableAssembly:h1:ConnectLegPlate", "agent": "robot"}``) or a JSON
-list of those. A name may carry its scope, as the planner prints it
-(``TableAssembly:h1:ConnectLegPlate:h2``, alone or as "name" without "graph"): it is read as
-the name and its "graph". A payload that is not of this form is rejected as a whole, before
-any item of it is applied.
+list of those. A payload that is not of this form is rejected as a whole, before any item of
+it is applied.
 """
 from __future__ import annotations
 
@@ -68,18 +66,6 @@ def unprintable_at(value: str) -> Optional[int]:
     return next(i for i, c in enumerate(value) if c == ' ' or not c.isprintable())
 
 
-def printable(text: object) -> str:
-    """`text` (made a str) safe to print on a terminal or in a log: every character a
-    terminal could act on or that would not show (ESC and the other controls, ``\\r``,
-    ``\\b``, a newline, bidirectional overrides, zero-width characters) is written as its
-    Python escape (``\\x1b``, ``\\u202e``). Text from the wire (reasons, names, documents)
-    goes through this before it reaches a terminal or a log line."""
-    text = str(text)
-    if text.isprintable():
-        return text
-    return ''.join(c if c.isprintable() else repr(c)[1:-1] for c in text)
-
-
 def describe_character(char: str) -> str:
     """A character for a message: its code point and Unicode name (U+200B ZERO WIDTH
     SPACE), never the character itself (it may not show)."""
@@ -87,18 +73,6 @@ def describe_character(char: str) -> str:
     if not name and unicodedata.category(char) == 'Cc':
         name = 'a control character'
     return f'U+{ord(char):04X}' + (f' ({name})' if name else '')
-
-
-def split_scoped_name(name: str, scope: Optional[str] = None) -> tuple[str, Optional[str]]:
-    """(name, scope) of a report's name: ``Top:h1:Lower:h2`` without a scope is ``h2`` in
-    ``Top:h1:Lower``, and so is it with that same scope given. Any other name is returned
-    as it is (a name that still holds a ':' is then unknown, with a suggestion)."""
-    if ':' not in name:
-        return name, scope
-    prefix, bare = name.rsplit(':', 1)
-    if not prefix or not bare or (scope is not None and scope != prefix):
-        return name, scope
-    return bare, prefix
 
 
 def _check_token(value: object, key: str, where: str, limit: int = MAX_NAME_LENGTH) -> str:
@@ -165,7 +139,7 @@ def _check_keys(value: dict, allowed: tuple[str, ...], where: str) -> None:
 
 def _item(value: object, where: str, keys: tuple[str, ...] = _KEYS) -> ReportRequest:
     if isinstance(value, str):
-        return ReportRequest(*split_scoped_name(_check_token(value, 'name', where)))
+        return ReportRequest(_check_token(value, 'name', where))
     if isinstance(value, dict):
         _check_keys(value, keys, where)
         if 'name' not in value:
@@ -173,9 +147,9 @@ def _item(value: object, where: str, keys: tuple[str, ...] = _KEYS) -> ReportReq
         name = _check_token(value['name'], 'name', where)
         graph = value.get('graph')
         agent = value.get('agent')
-        name, graph = split_scoped_name(name, None if graph is None else _check_token(
-            graph, 'graph', where, MAX_SCOPE_LENGTH))
-        return ReportRequest(name, graph,
+        return ReportRequest(name,
+                             None if graph is None else _check_token(graph, 'graph', where,
+                                                                     MAX_SCOPE_LENGTH),
                              None if agent is None else _check_token(agent, 'agent', where),
                              _check_reason(value.get('reason'), where))
     raise ReportFormatError(f'{where}: expected a name or an object {{"name": ..., '
@@ -229,7 +203,7 @@ def parse_report(payload: Union[str, bytes], failure: bool = False) -> list[Repo
         raise ReportFormatError('empty report: send a name, {"name": ..., "graph": ...} '
                                 'or a list of them')
     if text[0] not in '[{"':
-        return [ReportRequest(*split_scoped_name(_check_token(text, 'name', 'report')))]
+        return [ReportRequest(_check_token(text, 'name', 'report'))]
     if nesting_exceeds(text):
         raise ReportFormatError(f'report JSON is nested too deeply (more than '
                                 f'{MAX_JSON_NESTING} levels)')

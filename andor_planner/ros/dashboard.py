@@ -413,15 +413,12 @@ max_picture_items. See docs/dashboard.md."""
 
 
 def main(args: Optional[list[str]] = None) -> int:
-    """Run the dashboard until SIGINT/SIGTERM; exit 1 when it cannot serve, 2 when the
-    command line cannot be used (an argument of its own such as --port: its settings are
-    ROS parameters; a bad params file or ROS_DOMAIN_ID)."""
-    from .process import EXIT_USAGE, init_ros, refuse_own_arguments, RosArgumentsError
-    argv = sys.argv if args is None else list(args)
-    refused = refuse_own_arguments(argv, 'dashboard', USAGE, tuple(PARAMETERS),
-                                   logger=NODE_NAME)
-    if refused is not None:
-        return refused
+    """Run the dashboard until SIGINT/SIGTERM; exit 1 when it cannot serve."""
+    argv = sys.argv[1:] if args is None else list(args)[1:]
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    if '-h' in own or '--help' in own:
+        print(USAGE)
+        return 0
     logger = rclpy.logging.get_logger(NODE_NAME)
     try:
         from ..web.server import DashboardServer
@@ -429,11 +426,7 @@ def main(args: Optional[list[str]] = None) -> int:
         logger.fatal(f'the dashboard needs the {err.name} Python package: pip install aiohttp '
                      '(or apt-get install python3-aiohttp)')
         return 1
-    try:
-        init_ros(argv)
-    except RosArgumentsError as err:
-        logger.fatal(f'not started: {err}')
-        return EXIT_USAGE
+    rclpy.init(args=args)
     try:
         node = DashboardNode()
     except DashboardConfigError as err:

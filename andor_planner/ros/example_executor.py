@@ -28,11 +28,12 @@ import rclpy
 import rclpy.logging
 from rclpy.node import Node
 from rclpy.timer import Timer
+from rclpy.utilities import remove_ros_args
 
 from ..client import PlannerClient, Report, split_action
 from ..core.outcomes import RejectionCode
 from .interface import DEFAULT_PLANNER
-from .process import EXIT_USAGE, init_ros, own_arguments, RosArgumentsError, spin_until_shutdown
+from .process import EXIT_USAGE, init_ros, RosArgumentsError, spin_until_shutdown
 
 #: Exit code with --exit-when-solved when the planner reached a dead end instead.
 EXIT_DEAD_END = 1
@@ -247,10 +248,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     """Run the example executor until the graph is solved (with --exit-when-solved) or
     SIGINT/SIGTERM."""
     argv = sys.argv if argv is None else argv
-    args = parse_arguments(own_arguments(argv))
+    args = parse_arguments(remove_ros_args(argv)[1:])
     try:
-        # Its options are its own (argparse refuses the unknown ones, exit code 2); the
-        # ROS arguments and ROS_DOMAIN_ID are checked as every node's.
         init_ros(argv)
     except RosArgumentsError as err:
         rclpy.logging.get_logger('example_executor').fatal(f'not started: {err}')

@@ -2,10 +2,7 @@
 starts on, where start-up went, news of the task (solved, a dead end) and rejected reports,
 at a rate a flood of junk cannot turn into a flood of log lines.
 
-No ROS here: the node hands these the logger's methods; the clock is injectable. A line
-that quotes what came over the wire or from a file (a report's name or reason, a path, a
-dead end's reason) is made `printable` first: no control character reaches a terminal
-that shows the log, nor a log file.
+No ROS here: the node hands these the logger's methods; the clock is injectable.
 """
 from __future__ import annotations
 
@@ -18,7 +15,6 @@ from ..core.documents import scoped_name
 from ..core.graph import TaskGraph
 from ..core.outcomes import Outcome
 from ..core.planner import Planner
-from ..core.reports import printable
 
 if TYPE_CHECKING:       # parameters.py brings ROS message types in: not needed at run time
     from .parameters import LoadedGraph
@@ -43,18 +39,18 @@ def start_lines(loaded: 'LoadedGraph', agents: AgentConfig, planner: Planner) ->
     state = 'solved' if planner.solved else (
         f'dead end: {planner.dead_end_reason()}' if planner.dead_end
         else f'remaining cost {planner.remaining_cost}')
-    return [printable(line) for line in (
-        f'graph {loaded.path} ({loaded.origin})',
-        f'loaded {g.top.scope}: {len(g.instances)} graph instance(s), {len(g.nodes)} '
-        f'nodes, {len(g.arcs)} hyper-arcs, depth {g.depth}; agents ' + ', '.join(agents.agents),
-        f'offered first: {offered}; {state}')]
+    return [f'graph {loaded.path} ({loaded.origin})',
+            f'loaded {g.top.scope}: {len(g.instances)} graph instance(s), {len(g.nodes)} '
+            f'nodes, {len(g.arcs)} hyper-arcs, depth {g.depth}; agents '
+            + ', '.join(agents.agents),
+            f'offered first: {offered}; {state}']
 
 
 def graph_warnings(graph: TaskGraph, agents: AgentConfig) -> list[str]:
     """What is odd about a graph a run loads: the loader's warnings, and assignments of
     the agents file that name no hyper-arc of it."""
-    return [printable(warning) for warning in graph.warnings] + [
-        f'agents: "{printable(key)}" assigns no hyper-arc of this graph'
+    return [str(warning) for warning in graph.warnings] + [
+        f'agents: "{key}" assigns no hyper-arc of this graph'
         for key in agents.unknown_assignments(graph)]
 
 
@@ -96,7 +92,7 @@ class ProgressLog:
             self._info(f'task solved: {planner.graph.top.scope}, '
                        f'{planner.accepted_count} report(s) accepted')
         if dead_end and not self._was_dead_end:
-            self._warn(printable(f'dead end: {planner.dead_end_reason()}'))
+            self._warn(f'dead end: {planner.dead_end_reason()}')
         self._was_solved, self._was_dead_end = solved, dead_end
 
 
@@ -124,5 +120,4 @@ class RejectionLog:
         self._in_second += 1
         if self._in_second <= self._per_second:
             code = f' [{outcome.code}]' if outcome.code else ''
-            self._info(printable(f'{source}: rejected {outcome.name!r}{code}: '
-                                 f'{outcome.reason}'))
+            self._info(f'{source}: rejected {outcome.name!r}{code}: {outcome.reason}')

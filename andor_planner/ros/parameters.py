@@ -70,8 +70,7 @@ def load_task_graph(graph_file: str, allow_outside: bool = False) -> LoadedGraph
     path, origin = graph_path(graph_file)
     graph, problems = check_graph(path, allow_outside=allow_outside)
     if graph is None:
-        # Quoting no word of the file: see Problem.without_words.
-        errors = [p.without_words() for p in problems if p.is_error]
+        errors = [str(p) for p in problems if p.is_error]
         raise PlannerConfigError(errors or [f'{path}: error: the graph could not be loaded'])
     return LoadedGraph(graph, path, origin)
 

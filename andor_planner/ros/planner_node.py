@@ -54,10 +54,9 @@ from .long_lived import LongLivedFreezer
 from .node_log import (graph_warnings, OFFERED_LOGGED, ProgressLog, ready_line,
                        RejectionLog, start_lines)
 from .parameters import (apply_run_time, declare_and_load, load_task_graph, LoadedGraph,
-                         open_session, PARAMETERS, PlannerConfigError)
+                         open_session, PlannerConfigError)
 from .process import (defer_unused_imports, EXIT_USAGE, ignore_late_interrupts, init_ros,
-                      refuse_own_arguments, RosArgumentsError, running_twin,
-                      spin_until_shutdown)
+                      RosArgumentsError, spin_until_shutdown)
 from .report_queue import Admission, MAX_BATCH, ReportQueue
 from .share import find_share_directory, ShareNotFoundError
 from .state_out import StateOutput
@@ -446,25 +445,9 @@ def answer_channel(events: Publisher, stopping: Callable[[], bool], log) -> Answ
                          ANSWER_WINDOW, ANSWER_PATIENCE, stopping, log.warning, log.info)
 
 
-def usage() -> str:
-    """What ``planner_node --help`` prints: it takes ROS arguments only."""
-    return ('usage: planner_node [--ros-args -p NAME:=VALUE ... --params-file FILE ...]\n\n'
-            'The AND/OR graph task planner node. Its settings are ROS parameters:\n'
-            + '\n'.join(f'  {name:<20} {descriptor.description.split(". ")[0]}'
-                        for name, (_, descriptor) in PARAMETERS.items())
-            + '\n\ne.g. planner_node --ros-args -p graph_file:=graphs/TableAssembly.txt; '
-            'see docs/ros_interface.md')
-
-
 def main(args: Optional[list[str]] = None) -> int:
     """Run the planner node until SIGINT/SIGTERM; exit 1 on a configuration error, 2 when
-    the command line cannot be used (an argument of its own: it takes ROS arguments only;
-    a missing or broken params file; a bad ROS_DOMAIN_ID)."""
-    argv = sys.argv if args is None else args
-    refused = refuse_own_arguments(argv, 'planner_node', usage(), tuple(PARAMETERS),
-                                   {'': 'graph_file', '--graph': 'graph_file'}, NODE_NAME)
-    if refused is not None:
-        return refused
+    the ROS arguments cannot be used (a missing or broken params file, say)."""
     # Two threads share the interpreter here (the executor takes reports, the worker
     # applies them), and a hand-over between them waits up to the switch interval: 5 ms by
     # default, which under load was most of a report's latency.
@@ -477,19 +460,13 @@ def main(args: Optional[list[str]] = None) -> int:
         config = None
     untuned = use_node_profiles(config)
     try:
-        init_ros(argv)
+        init_ros(sys.argv if args is None else args)
     except RosArgumentsError as err:
         logger.fatal(f'not started: {err}')
         return EXIT_USAGE
     if untuned:
         logger.info(untuned)
     try:
-        # Two planners of one name on one domain would both answer every report.
-        twin = running_twin(NODE_NAME, FEASIBLE)
-        if twin is not None:
-            logger.fatal(f'not started: {twin}')
-            rclpy.try_shutdown()
-            return 1
         node = PlannerNode(freeze_long_lived=True)
     except PlannerConfigError as err:
         for line in err.lines:
