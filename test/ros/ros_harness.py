@@ -205,6 +205,17 @@ class Probe(Node):
                          f'{self.feasible}')
 
     def call(self, service: str) -> Trigger.Response:
+        if service == GET_PLAN:
+            # Read-only, so it may be asked again: a request sent the moment the service is
+            # discovered can go unanswered, the planner's response writer not having matched
+            # our reader yet (DDS discovery, outside the test's control).
+            deadline = time.monotonic() + TIMEOUT
+            while time.monotonic() < deadline:
+                response = self.triggers[service].call(
+                    Trigger.Request(), timeout_sec=min(5.0, deadline - time.monotonic()))
+                if response is not None:
+                    return response
+            raise AssertionError(f'{service} did not answer within {TIMEOUT} s')
         response = self.triggers[service].call(Trigger.Request(), timeout_sec=TIMEOUT)
         assert response is not None, f'{service} did not answer'
         return response
